@@ -1,0 +1,40 @@
+"""Every ``gymnasium.register()`` call of the package, in one place.
+
+Entry points are strings, so registering imports nothing heavy; registration is idempotent,
+so importing the package twice (or calling :func:`register_envs` again) is harmless.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+
+NAMESPACE = "sb3_cv_rl"
+
+# id -> keyword arguments of gymnasium.register (besides id)
+ENV_SPECS: dict[str, dict[str, Any]] = {
+    f"{NAMESPACE}/GridWorld-v0": dict(
+        entry_point="sb3_cv_rl.envs.grid_world:GridWorldEnv",
+        max_episode_steps=100,
+    ),
+    f"{NAMESPACE}/FrozenLake-v0": dict(
+        # The book's configuration: Gymnasium's 4x4 map, deterministic moves, 100 steps.
+        entry_point="gymnasium.envs.toy_text.frozen_lake:FrozenLakeEnv",
+        kwargs={"map_name": "4x4", "is_slippery": False},
+        max_episode_steps=100,
+        reward_threshold=1.0,
+    ),
+}
+
+
+def register_envs() -> None:
+    """Register every environment of the package; ids already registered are left alone."""
+    for env_id, spec_kwargs in ENV_SPECS.items():
+        if env_id not in gymnasium.registry:
+            gymnasium.register(id=env_id, **spec_kwargs)
+
+
+def registered_ids() -> list[str]:
+    """The ids this package registers, in registration order."""
+    return list(ENV_SPECS)
