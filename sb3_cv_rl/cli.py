@@ -1,0 +1,236 @@
+"""The command line: ``sb3-cv-rl train | evaluate | list-envs`` (``train.py`` is ``train``).
+
+Every mistake a user can make ends in one line on stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Sequence
+
+from sb3_cv_rl.errors import UsageError
+
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, with its errors on one line (and exit status 2)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise UsageError(f"{message} (see `{self.prog} --help`)")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return value
+
+
+def _timesteps(text: str) -> int:
+    """Positive integer; ``50k``, ``1e5`` and ``1_000_000`` are accepted too."""
+    cleaned = text.strip().lower().replace("_", "")
+    scale = {"k": 1_000, "m": 1_000_000}.get(cleaned[-1:], 1)
+    number = cleaned[:-1] if scale != 1 else cleaned
+    try:
+        value = float(number) * scale
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number of steps such as 50000 or 50k, got {text!r}") from None
+    if value < 1 or value != int(value):
+        raise argparse.ArgumentTypeError(f"expected a positive whole number of steps, got {text!r}")
+    return int(value)
+
+
+def add_train_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--env", required=True, metavar="ID",
+                        help="environment id, e.g. sb3_cv_rl/FrozenLake-v0, FrozenLake-v1, CartPole-v1")
+    parser.add_argument("--algo", default="auto", choices=["auto", "qlearning", "dqn"],
+                        help="learner; auto: the tabular Q-learner for Discrete×Discrete envs, SB3 DQN otherwise")
+    parser.add_argument("--timesteps", type=_timesteps, default=None, metavar="N",
+                        help="env steps of training (default: the preset's n_timesteps); 50k and 1e5 work")
+    parser.add_argument("--seed", type=int, default=0, metavar="S", help="random seed of the run (default 0)")
+    parser.add_argument("--output", default="runs", metavar="DIR", help="root of the run folders (default runs/)")
+    parser.add_argument("--hyperparams", nargs="+", default=[], metavar="KEY=VALUE",
+                        help="override preset values; values are YAML, e.g. learning_rate=1e-3 "
+                             "policy_kwargs='{net_arch: [64, 64]}'")
+    parser.add_argument("--env-kwargs", nargs="+", default=[], metavar="KEY=VALUE",
+                        help="keyword arguments for gymnasium.make, YAML values, e.g. is_slippery=true")
+    parser.add_argument("--eval-episodes", type=_non_negative_int, default=None, metavar="N",
+                        help="deterministic evaluation episodes after training (default: the preset's)")
+    parser.add_argument("--n-envs", type=_positive_int, default=1, metavar="N",
+                        help="parallel copies of the env for DQN (DummyVecEnv, default 1)")
+    parser.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"],
+                        help="torch device for DQN (default auto)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="sb3-cv-rl", description="Train and evaluate agents on sb3-cv-rl environments.")
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    train = commands.add_parser("train", help="train an agent and write a run folder")
+    add_train_arguments(train)
+
+    evaluate = commands.add_parser("evaluate", help="play deterministic episodes with a trained model")
+    evaluate.add_argument("model", metavar="RUN_DIR_OR_MODEL",
+                          help="a run folder made by train.py, or its model.zip / qtable.npz")
+    evaluate.add_argument("--episodes", type=_positive_int, default=None, metavar="N",
+                          help="episodes to play (default: the run's eval_episodes, or 10)")
+    evaluate.add_argument("--seed", type=int, default=None, metavar="S",
+                          help="seed of the first episode (default: the run's evaluation seed)")
+    evaluate.add_argument("--record", default=None, metavar="FILE.gif", help="write the first episode as a GIF")
+    evaluate.add_argument("--fps", type=float, default=10.0, help="frames per second of the GIF (default 10)")
+    evaluate.add_argument("--env", default=None, metavar="ID",
+                          help="env id, needed only for a model file without its run folder's config.yaml")
+    evaluate.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"], help="torch device")
+    evaluate.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    commands.add_parser("list-envs", help="list this package's env ids with their spaces")
+    return parser
+
+
+def train_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="train.py", description="Train an agent on an environment and write a run folder.")
+    add_train_arguments(parser)
+    return parser
+
+
+# -- commands ---------------------------------------------------------------------------
+def run_train(args: argparse.Namespace) -> int:
+    from sb3_cv_rl.training.presets import parse_assignments
+    from sb3_cv_rl.training.trainer import TrainSettings, summary_line, train
+
+    settings = TrainSettings(
+        env_id=args.env,
+        algo=args.algo,
+        timesteps=args.timesteps,
+        seed=args.seed,
+        output=args.output,
+        hyperparams=parse_assignments(args.hyperparams, "--hyperparams"),
+        env_kwargs=parse_assignments(args.env_kwargs, "--env-kwargs"),
+        eval_episodes=args.eval_episodes,
+        n_envs=args.n_envs,
+        device=args.device,
+        progress=not args.no_progress,
+    )
+    summary = train(settings)
+    print(summary_line(summary))
+    return 0
+
+
+def _locate_run(target: Path) -> tuple[Path | None, Path]:
+    """(run folder or None, model file) for a run folder or a model file path."""
+    from sb3_cv_rl.training.algorithms import MODEL_FILES
+
+    if target.is_dir():
+        for name in MODEL_FILES.values():
+            if (target / name).is_file():
+                return target, target / name
+        raise UsageError(f"{target} holds no model.zip or qtable.npz; is it a run folder made by train.py?")
+    if not target.exists():
+        raise UsageError(f"{target} does not exist; pass a run folder made by train.py or its model file")
+    run_dir = target.parent if (target.parent / "config.yaml").is_file() else None
+    return run_dir, target
+
+
+def run_evaluate(args: argparse.Namespace) -> int:
+    import yaml
+
+    from sb3_cv_rl.training import runs
+    from sb3_cv_rl.training.algorithms import load_learner
+    from sb3_cv_rl.training.env_factory import make_env
+    from sb3_cv_rl.training.evaluation import evaluate
+    from sb3_cv_rl.training.trainer import EVAL_SEED_OFFSET
+    from sb3_cv_rl.training.video import save_gif
+
+    run_dir, model_path = _locate_run(Path(args.model))
+    config: dict = {}
+    if run_dir is not None:
+        try:
+            config = runs.read_config(run_dir) or {}
+        except (OSError, yaml.YAMLError) as error:
+            raise UsageError(f"cannot read {run_dir / runs.CONFIG_FILE}: {error}") from None
+    env_id = args.env or config.get("env_id")
+    if not env_id:
+        raise UsageError(f"{model_path} has no config.yaml beside it; pass --env ID to say which env it plays")
+    env_kwargs = config.get("env_kwargs") or {}
+    episodes = args.episodes or config.get("eval_episodes") or 10
+    seed = args.seed if args.seed is not None else int(config.get("seed", 0)) + EVAL_SEED_OFFSET
+    if args.record and Path(args.record).suffix.lower() != ".gif":
+        raise UsageError(f"--record writes a GIF; give a file name ending in .gif, got {args.record!r}")
+
+    env = make_env(env_id, env_kwargs, render_mode="rgb_array" if args.record else None)
+    if args.record and "rgb_array" not in env.metadata.get("render_modes", []):
+        raise UsageError(f"{env_id} cannot render rgb_array frames, so --record is not possible")
+    algo, model = load_learner(model_path, env=env if model_path.suffix == ".npz" else None, device=args.device)
+    result = evaluate(model, env, episodes, seed=seed, record_episodes=1 if args.record else 0,
+                      progress_bar=not args.no_progress and episodes >= 50)
+    env.close()
+    summary = {"env_id": env_id, "algo": algo, "model": str(model_path), "seed": seed, **result.summary()}
+    if args.record:
+        summary["recorded"] = str(save_gif(result.frames, args.record, fps=args.fps))
+    print(json.dumps(summary, indent=2))
+    line = f"{env_id} {algo}: mean return {summary['mean_return']:.3f} ± {summary['std_return']:.3f}"
+    if "success_rate" in summary:
+        line += f", success {summary['success_rate']:.3f}"
+    print(line + f" over {result.episodes} episodes" + (f" | GIF: {summary['recorded']}" if args.record else ""))
+    return 0
+
+
+def run_list_envs(args: argparse.Namespace) -> int:
+    import gymnasium as gym
+
+    from sb3_cv_rl.registration import registered_ids
+
+    rows = []
+    for env_id in registered_ids():
+        env = gym.make(env_id)
+        rows.append((env_id, str(env.observation_space), str(env.action_space)))
+        env.close()
+    width = max(len(row[0]) for row in rows)
+    print(f"{'id':<{width}}  observation space | action space")
+    for env_id, observation, action in rows:
+        print(f"{env_id:<{width}}  {observation} | {action}")
+    return 0
+
+
+COMMANDS = {"train": run_train, "evaluate": run_evaluate, "list-envs": run_list_envs}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``sb3-cv-rl`` console script."""
+    try:
+        args = build_parser().parse_args(argv)
+        return COMMANDS[args.command](args)
+    except UsageError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return EXIT_USAGE
+
+
+def train_main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``train.py``: the ``train`` command's arguments only."""
+    try:
+        return run_train(train_parser().parse_args(argv))
+    except UsageError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return EXIT_USAGE
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Training runs: presets, env building, learners, evaluation, plots, videos, run folders."""

@@ -1,0 +1,123 @@
+"""Building environments from an id and keyword arguments, with errors a user can act on."""
+
+from __future__ import annotations
+
+import difflib
+import inspect
+from typing import Any, Callable
+
+import gymnasium as gym
+from gymnasium import spaces
+
+import sb3_cv_rl  # noqa: F401  (registers the package's envs)
+from sb3_cv_rl.errors import UsageError
+from sb3_cv_rl.training.episode_log import EpisodeLog, RecordEpisodes
+
+
+def _register_optional_families() -> None:
+    """Make ALE (Atari) and highway-env ids known, when those packages are installed."""
+    for module_name in ("ale_py", "highway_env"):
+        try:
+            module = __import__(module_name)
+        except ImportError:  # pragma: no cover - both are dependencies
+            continue
+        gym.register_envs(module)
+
+
+def resolve_env_id(env_id: str) -> gym.envs.registration.EnvSpec:
+    """The spec of ``env_id``; an unknown id is a :class:`UsageError` naming the closest ids."""
+    try:
+        return gym.spec(env_id)
+    except gym.error.Error:
+        pass
+    _register_optional_families()
+    try:
+        return gym.spec(env_id)
+    except gym.error.Error:
+        known = list(gym.registry)
+        close = difflib.get_close_matches(env_id, known, n=3, cutoff=0.5)
+        if not close:  # compare without namespaces and versions, e.g. "frozenlake"
+            lowered = {key.lower(): key for key in known}
+            close = [lowered[k] for k in difflib.get_close_matches(env_id.lower(), list(lowered), n=3, cutoff=0.3)]
+        hint = f"did you mean {', '.join(close)}?" if close else "run `sb3-cv-rl list-envs` for this package's ids"
+        raise UsageError(f"unknown env id {env_id!r}; {hint}") from None
+
+
+def accepted_env_kwargs(spec: gym.envs.registration.EnvSpec) -> list[str] | None:
+    """Keyword arguments the env's constructor accepts, or None when it takes ``**kwargs``."""
+    entry_point = spec.entry_point
+    if isinstance(entry_point, str):
+        module_name, _, attribute = entry_point.partition(":")
+        entry_point = getattr(__import__(module_name, fromlist=[attribute]), attribute)
+    parameters = inspect.signature(entry_point).parameters
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters.values()):
+        return None
+    return [name for name in parameters if name not in ("self", "render_mode")]
+
+
+def check_env_kwargs(env_id: str, env_kwargs: dict[str, Any]) -> None:
+    """Reject keys the env's constructor does not take, listing the ones it does."""
+    spec = resolve_env_id(env_id)
+    valid = accepted_env_kwargs(spec)
+    if valid is None:
+        return  # the env validates its own configuration (ValueError on an unknown key)
+    unknown = sorted(set(env_kwargs) - set(valid))
+    if unknown:
+        raise UsageError(
+            f"unknown --env-kwargs key(s) {', '.join(unknown)} for {env_id}; valid keys: {', '.join(valid)}"
+        )
+
+
+def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None, render_mode: str | None = None) -> gym.Env:
+    """``gymnasium.make`` with the package's error messages.
+
+    :param env_id: a registered id (this package's, Gymnasium's, ALE's or highway-env's).
+    :param env_kwargs: keyword arguments for the env's constructor.
+    :param render_mode: passed to the env when given.
+    :raises UsageError: unknown id, unknown key or a value the env rejects.
+    """
+    env_kwargs = dict(env_kwargs or {})
+    check_env_kwargs(env_id, env_kwargs)
+    if render_mode is not None:
+        env_kwargs["render_mode"] = render_mode
+    try:
+        return gym.make(env_id, **env_kwargs)
+    except (ValueError, TypeError) as error:
+        raise UsageError(f"cannot make {env_id} with {env_kwargs}: {error}") from error
+
+
+def make_vec_env(
+    env_id: str,
+    env_kwargs: dict[str, Any] | None,
+    n_envs: int,
+    seed: int,
+    episode_log: EpisodeLog | None = None,
+):
+    """An SB3 ``DummyVecEnv`` of ``n_envs`` copies, each recording its episodes to ``episode_log``."""
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    def factory(rank: int) -> Callable[[], gym.Env]:
+        def build() -> gym.Env:
+            env = make_env(env_id, env_kwargs)
+            if episode_log is not None:
+                env = RecordEpisodes(env, episode_log)
+            env = Monitor(env)
+            env.reset(seed=seed + rank)
+            env.action_space.seed(seed + rank)
+            return env
+
+        return build
+
+    return DummyVecEnv([factory(rank) for rank in range(n_envs)])
+
+
+def space_kind(space: spaces.Space) -> str:
+    """"discrete", "image", "dict" or "vector": what decides the learner and the policy."""
+    if isinstance(space, spaces.Discrete):
+        return "discrete"
+    if isinstance(space, spaces.Dict):
+        return "dict"
+    if isinstance(space, spaces.Box) and len(space.shape) == 3 and space.dtype == "uint8":
+        return "image"
+    return "vector"

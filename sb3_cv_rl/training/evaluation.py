@@ -1,0 +1,113 @@
+"""Deterministic evaluation of any learner with SB3's ``predict`` on a plain Gymnasium env."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+
+@dataclass
+class EvaluationResult:
+    """Per-episode figures of an evaluation, and their summaries."""
+
+    returns: list[float] = field(default_factory=list)
+    lengths: list[int] = field(default_factory=list)
+    successes: list[bool] = field(default_factory=list)
+    route_completions: list[float] = field(default_factory=list)
+    collisions: list[bool] = field(default_factory=list)
+    frames: list[np.ndarray] = field(default_factory=list)
+
+    @property
+    def episodes(self) -> int:
+        return len(self.returns)
+
+    def summary(self) -> dict[str, Any]:
+        """``mean_return``, ``std_return`` and, where the env defines them, ``success_rate``,
+        ``route_completion`` and ``collision_rate``."""
+        result: dict[str, Any] = {
+            "eval_episodes": self.episodes,
+            "mean_return": float(np.mean(self.returns)) if self.returns else None,
+            "std_return": float(np.std(self.returns)) if self.returns else None,
+            "mean_length": float(np.mean(self.lengths)) if self.lengths else None,
+        }
+        if self.successes:
+            result["success_rate"] = float(np.mean(self.successes))
+        if self.route_completions:
+            result["route_completion"] = float(np.mean(self.route_completions))
+        if self.collisions:
+            result["collision_rate"] = float(np.mean(self.collisions))
+        return result
+
+
+def episode_success(env: gym.Env, info: dict[str, Any], terminated: bool) -> bool | None:
+    """Whether an episode that just ended succeeded, or None when the env does not say.
+
+    ``info["is_success"]`` where the env reports it; for toy_text maps (FrozenLake and the
+    grid world, which keep their map in ``desc``) reaching a ``G`` cell.
+    """
+    if "is_success" in info:
+        return bool(info["is_success"])
+    unwrapped = env.unwrapped
+    desc = getattr(unwrapped, "desc", None)
+    if desc is not None and hasattr(unwrapped, "s"):
+        return bool(terminated and np.asarray(desc).ravel()[int(unwrapped.s)] == b"G")
+    return None
+
+
+def evaluate(
+    model: Any,
+    env: gym.Env,
+    n_episodes: int,
+    seed: int | None = None,
+    deterministic: bool = True,
+    record_episodes: int = 0,
+    progress_bar: bool = False,
+) -> EvaluationResult:
+    """Play ``n_episodes`` with ``model.predict`` and collect returns, lengths and successes.
+
+    :param model: anything with SB3's ``predict(obs, deterministic=...)``.
+    :param env: a single (not vectorised) env, built like the training env.
+    :param seed: seeds the first reset; later episodes continue the env's random stream.
+    :param record_episodes: keep ``env.render()`` frames of the first this many episodes
+        (the env must have ``render_mode="rgb_array"``).
+    """
+    result = EvaluationResult()
+    bar = None
+    if progress_bar:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=n_episodes, unit="episode", desc="evaluating", mininterval=0.5)
+    for episode in range(n_episodes):
+        obs, info = env.reset(seed=seed if episode == 0 else None)
+        recording = episode < record_episodes
+        if recording:
+            result.frames.append(env.render())
+        episode_return, length = 0.0, 0
+        while True:
+            action, _ = model.predict(obs, deterministic=deterministic)
+            if isinstance(env.action_space, gym.spaces.Discrete):
+                action = int(np.asarray(action).reshape(-1)[0])
+            obs, reward, terminated, truncated, info = env.step(action)
+            episode_return += float(reward)
+            length += 1
+            if recording:
+                result.frames.append(env.render())
+            if terminated or truncated:
+                break
+        result.returns.append(episode_return)
+        result.lengths.append(length)
+        success = episode_success(env, info, terminated)
+        if success is not None:
+            result.successes.append(success)
+        if "route_completion" in info:
+            result.route_completions.append(float(info["route_completion"]))
+        if "collision" in info:
+            result.collisions.append(bool(info["collision"]))
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    return result

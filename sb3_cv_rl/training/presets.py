@@ -1,0 +1,89 @@
+"""Per-env hyperparameter presets, kept as YAML data files in ``presets/``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from importlib import resources
+from typing import Any
+
+import yaml
+
+from sb3_cv_rl.errors import UsageError
+
+#: Keys of a preset that configure the run rather than the learner's constructor.
+RUN_KEYS = ("n_timesteps", "eval_episodes", "policy")
+
+
+@dataclass
+class Preset:
+    """A resolved preset: run settings plus the learner's keyword arguments."""
+
+    algo: str
+    env_id: str
+    n_timesteps: int
+    eval_episodes: int
+    policy: str | None
+    learner_kwargs: dict[str, Any] = field(default_factory=dict)
+
+
+def preset_table(algo: str) -> dict[str, dict[str, Any]]:
+    """Every entry of ``presets/<algo>.yaml`` (``default`` included)."""
+    text = resources.files("sb3_cv_rl.training").joinpath("presets", f"{algo}.yaml").read_text()
+    return yaml.safe_load(text)
+
+
+def parse_assignments(pairs: list[str] | None, flag: str) -> dict[str, Any]:
+    """``["key=value", ...]`` to a dict, each value parsed as a YAML scalar, list or mapping.
+
+    YAML, never ``eval``: ``lr=1e-3`` is a float, ``net_arch=[64, 64]`` a list,
+    ``policy_kwargs={net_arch: [64]}`` a dict, ``name=abc`` a string.
+    """
+    result: dict[str, Any] = {}
+    for pair in pairs or []:
+        key, sep, raw = pair.partition("=")
+        if not sep or not key.strip():
+            raise UsageError(f"{flag} expects key=value, got {pair!r}")
+        try:
+            value = yaml.safe_load(raw) if raw.strip() else ""
+        except yaml.YAMLError as error:
+            problem = str(error).splitlines()[0]
+            raise UsageError(f"{flag} {key}: cannot parse {raw!r} as a YAML value ({problem})") from None
+        result[key.strip()] = _yaml_float(value)
+    return result
+
+
+def _yaml_float(value: Any) -> Any:
+    """YAML 1.1 reads ``1e-3`` as a string; turn such strings into floats."""
+    if isinstance(value, str):
+        try:
+            return float(value) if any(c in value for c in "eE.") and value.strip() else value
+        except ValueError:
+            return value
+    if isinstance(value, list):
+        return [_yaml_float(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _yaml_float(v) for k, v in value.items()}
+    return value
+
+
+def resolve_preset(
+    algo: str, env_id: str, overrides: dict[str, Any], valid_learner_keys: list[str]
+) -> Preset:
+    """The preset of ``env_id`` (over ``default``) with ``--hyperparams`` overrides applied.
+
+    :param valid_learner_keys: the learner constructor's arguments a user may set.
+    :raises UsageError: an override names a key that is neither a run key nor a learner one.
+    """
+    valid = sorted(set(valid_learner_keys) | set(RUN_KEYS))
+    unknown = sorted(set(overrides) - set(valid))
+    if unknown:
+        raise UsageError(
+            f"unknown --hyperparams key(s) {', '.join(unknown)} for {algo}; valid keys: {', '.join(valid)}"
+        )
+    table = preset_table(algo)
+    settings = {**table["default"], **table.get(env_id, {}), **overrides}
+    settings = {key: _yaml_float(value) for key, value in settings.items()}
+    n_timesteps = settings.pop("n_timesteps")
+    eval_episodes = settings.pop("eval_episodes")
+    policy = settings.pop("policy", None)
+    return Preset(algo, env_id, int(n_timesteps), int(eval_episodes), policy, settings)

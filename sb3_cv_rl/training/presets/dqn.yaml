@@ -1,0 +1,36 @@
+# Hyperparameter presets of SB3's DQN, per env id. An env's entry is merged over `default`.
+# Besides DQN's constructor arguments:
+#   n_timesteps    env steps of training when --timesteps is not given
+#   eval_episodes  deterministic evaluation episodes when --eval-episodes is not given
+#   policy         "auto" picks MlpPolicy (vectors), CnnPolicy (images), MultiInputPolicy (Dict)
+
+default:
+  n_timesteps: 100000
+  eval_episodes: 10
+  policy: auto
+  learning_rate: 0.0001
+  buffer_size: 100000
+  learning_starts: 1000
+  batch_size: 32
+  gamma: 0.99
+  train_freq: 4
+  gradient_steps: 1
+  target_update_interval: 1000
+  exploration_fraction: 0.1
+  exploration_final_eps: 0.05
+
+CartPole-v1:
+  n_timesteps: 50000
+  policy: MlpPolicy
+  learning_rate: 0.0023
+  batch_size: 64
+  buffer_size: 100000
+  learning_starts: 1000
+  gamma: 0.99
+  target_update_interval: 10
+  train_freq: 256
+  gradient_steps: 128
+  exploration_fraction: 0.16
+  exploration_final_eps: 0.04
+  policy_kwargs:
+    net_arch: [256, 256]
