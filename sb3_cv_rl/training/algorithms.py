@@ -59,6 +59,23 @@ def policy_for(env: gym.Env, policy: str | None) -> str:
     return policy
 
 
+def learning_rate_schedule(value: Any) -> Any:
+    """A preset's ``learning_rate``: a number, or ``"linear:START"`` / ``"linear:START:END"``
+    for a rate that falls linearly over training (SB3's ``LinearSchedule``)."""
+    if not isinstance(value, str):
+        return value
+    kind, _, bounds = value.partition(":")
+    try:
+        numbers = [float(part) for part in bounds.split(":")] if bounds else []
+    except ValueError:
+        numbers = []
+    if kind != "linear" or len(numbers) not in (1, 2):
+        raise UsageError(f"learning_rate {value!r} is not a number, 'linear:START' or 'linear:START:END'")
+    from stable_baselines3.common.utils import LinearSchedule
+
+    return LinearSchedule(numbers[0], numbers[1] if len(numbers) == 2 else 0.0, 1.0)
+
+
 def build_learner(
     algo: str, env: Any, learner_kwargs: dict[str, Any], seed: int, device: str, policy: str | None
 ) -> Any:
@@ -69,7 +86,10 @@ def build_learner(
         from stable_baselines3 import DQN
 
         single = env.envs[0] if hasattr(env, "envs") else env
-        return DQN(policy_for(single, policy), env, seed=seed, device=device, verbose=0, **learner_kwargs)
+        kwargs = dict(learner_kwargs)
+        if "learning_rate" in kwargs:
+            kwargs["learning_rate"] = learning_rate_schedule(kwargs["learning_rate"])
+        return DQN(policy_for(single, policy), env, seed=seed, device=device, verbose=0, **kwargs)
     except (TypeError, ValueError, AssertionError) as error:
         raise UsageError(f"cannot build {algo} with {learner_kwargs}: {error}") from error
 
