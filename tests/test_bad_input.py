@@ -1,0 +1,110 @@
+"""Every mistake a user can make: one line on stderr, exit status 2, nothing written."""
+
+from __future__ import annotations
+
+import pytest
+
+from sb3_cv_rl.cli import main, train_main
+
+
+def check_usage_error(capsys, tmp_path, argv, *fragments, entry=main):
+    code = entry(argv)
+    captured = capsys.readouterr()
+    assert code == 2
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1, captured.err
+    assert lines[0].startswith("error: ")
+    for fragment in fragments:
+        assert fragment in lines[0]
+    assert "Traceback" not in captured.err
+    out = tmp_path / "out"
+    assert not out.exists() or not any(p for p in out.rglob("*") if p.is_file()), "half-written run left behind"
+    return lines[0]
+
+
+TRAIN = ["train", "--no-progress", "--timesteps", "50"]
+
+
+def test_unknown_env_id_suggests_close_ids(capsys, tmp_path):
+    line = check_usage_error(capsys, tmp_path, TRAIN + ["--env", "FrozenLake-v9", "--output", str(tmp_path / "out")],
+                             "unknown env id 'FrozenLake-v9'", "did you mean", "FrozenLake-v1")
+    assert "sb3_cv_rl/FrozenLake-v0" in line or "FrozenLake8x8-v1" in line
+
+
+def test_unknown_env_id_without_namespace(capsys, tmp_path):
+    check_usage_error(capsys, tmp_path, TRAIN + ["--env", "gridworld", "--output", str(tmp_path / "out")],
+                      "sb3_cv_rl/GridWorld-v0")
+
+
+def test_qlearning_on_continuous_observations_says_why(capsys, tmp_path):
+    check_usage_error(capsys, tmp_path,
+                      TRAIN + ["--env", "CartPole-v1", "--algo", "qlearning", "--output", str(tmp_path / "out")],
+                      "--algo qlearning needs Discrete observation and action spaces", "Box", "use --algo dqn")
+
+
+@pytest.mark.parametrize("value", ["abc", "0", "-5", "1.5"])
+def test_bad_timesteps(capsys, tmp_path, value):
+    check_usage_error(capsys, tmp_path, ["--env", "sb3_cv_rl/GridWorld-v0", "--timesteps", value,
+                                         "--output", str(tmp_path / "out")], "--timesteps", entry=train_main)
+
+
+def test_unknown_hyperparams_key_lists_valid_ones(capsys, tmp_path):
+    check_usage_error(capsys, tmp_path, TRAIN + ["--env", "sb3_cv_rl/FrozenLake-v0", "--output", str(tmp_path / "out"),
+                                                 "--hyperparams", "learning_rat=0.5"],
+                      "unknown --hyperparams key(s) learning_rat", "valid keys:", "learning_rate", "gamma")
+
+
+def test_hyperparams_value_rejected_by_learner(capsys, tmp_path):
+    check_usage_error(capsys, tmp_path, TRAIN + ["--env", "sb3_cv_rl/FrozenLake-v0", "--output", str(tmp_path / "out"),
+                                                 "--hyperparams", "gamma=7"], "gamma must be in [0, 1]")
+
+
+def test_hyperparams_without_equals(capsys, tmp_path):
+    check_usage_error(capsys, tmp_path, TRAIN + ["--env", "CartPole-v1", "--output", str(tmp_path / "out"),
+                                                 "--hyperparams", "gamma"], "--hyperparams expects key=value")
+
+
+def test_unknown_env_kwargs_key_of_a_gymnasium_env(capsys, tmp_path):
+    check_usage_error(capsys, tmp_path, TRAIN + ["--env", "FrozenLake-v1", "--output", str(tmp_path / "out"),
+                                                 "--env-kwargs", "slippery=false"],
+                      "unknown --env-kwargs key(s) slippery", "is_slippery", "map_name")
+
+
+def test_unknown_env_kwargs_key_of_a_package_env(capsys, tmp_path):
+    check_usage_error(capsys, tmp_path, TRAIN + ["--env", "sb3_cv_rl/GridWorld-v0", "--output", str(tmp_path / "out"),
+                                                 "--env-kwargs", "slip=0.1"], "slip", "valid keys", "slip_probability")
+
+
+def test_unknown_flag_is_one_line(capsys, tmp_path):
+    check_usage_error(capsys, tmp_path, TRAIN + ["--env", "CartPole-v1", "--lr", "3"], "unrecognized arguments: --lr")
+
+
+def test_evaluate_missing_file(capsys, tmp_path):
+    check_usage_error(capsys, tmp_path, ["evaluate", str(tmp_path / "nope" / "model.zip")], "does not exist")
+
+
+@pytest.mark.parametrize("name", ["model.zip", "qtable.npz"])
+def test_evaluate_corrupt_model(capsys, tmp_path, name):
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    (run_dir / "config.yaml").write_text("env_id: sb3_cv_rl/GridWorld-v0\nenv_kwargs: {}\nseed: 0\n")
+    (run_dir / name).write_bytes(b"\x00garbage" * 10)
+    check_usage_error(capsys, tmp_path, ["evaluate", str(run_dir)], "cannot load", name)
+
+
+def test_evaluate_folder_without_model(capsys, tmp_path):
+    check_usage_error(capsys, tmp_path, ["evaluate", str(tmp_path)], "holds no model.zip or qtable.npz")
+
+
+def test_evaluate_record_needs_gif_name(capsys, tmp_path):
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    (run_dir / "config.yaml").write_text("env_id: sb3_cv_rl/GridWorld-v0\n")
+    (run_dir / "qtable.npz").write_bytes(b"")
+    check_usage_error(capsys, tmp_path, ["evaluate", str(run_dir), "--record", "x.mp4"], "ending in .gif")
+
+
+def test_subprocess_error_has_no_traceback(run_cli):
+    result = run_cli("--env", "NoSuchEnv-v0", script="train.py")
+    assert result.returncode == 2
+    assert result.stderr.strip().count("\n") == 0 and "Traceback" not in result.stderr

@@ -1,0 +1,116 @@
+"""The command line, in subprocesses like a user runs it, with tiny budgets."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from tests.conftest import REPO_ROOT
+
+RUN_FILES_TABULAR = {"qtable.npz", "config.yaml", "progress.csv", "learning_curve.png", "summary.json",
+                     "value_policy.png"}
+SUMMARY_KEYS = {"env_id", "algo", "seed", "total_timesteps", "wall_time_s", "eval_episodes", "mean_return",
+                "std_return"}
+
+
+def only_run_dir(root: Path) -> Path:
+    runs = [p for p in root.glob("*/*") if p.is_dir()]
+    assert len(runs) == 1, runs
+    return runs[0]
+
+
+def test_train_tabular_then_evaluate_and_record(run_cli, tmp_path):
+    result = run_cli("--env", "sb3_cv_rl/FrozenLake-v0", "--seed", "1", "--output", "out", script="train.py")
+    assert result.returncode == 0, result.stderr
+    run_dir = only_run_dir(tmp_path / "out")
+    assert run_dir.parent.name == "sb3_cv_rl-FrozenLake-v0"
+    assert run_dir.name.startswith("qlearning-s1-")
+    assert {p.name for p in run_dir.iterdir()} == RUN_FILES_TABULAR
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert SUMMARY_KEYS <= set(summary)
+    assert summary["success_rate"] == 1.0 and summary["interrupted"] is False
+    last_line = result.stdout.strip().splitlines()[-1]
+    assert last_line.startswith("sb3_cv_rl/FrozenLake-v0 qlearning seed 1: mean return 1.000")
+    assert last_line.endswith(str(run_dir.relative_to(tmp_path)))
+    config = yaml.safe_load((run_dir / "config.yaml").read_text())
+    assert config["hyperparams"]["gamma"] == 0.9 and config["total_timesteps"] == 20000
+    progress = (run_dir / "progress.csv").read_text().splitlines()
+    assert progress[0] == "episode,timesteps,return,length,wall_time_s" and len(progress) > 100
+
+    gif = tmp_path / "episode.gif"
+    result = run_cli("evaluate", str(run_dir), "--episodes", "5", "--record", str(gif))
+    assert result.returncode == 0, result.stderr
+    assert "success 1.000 over 5 episodes" in result.stdout.strip().splitlines()[-1]
+    from PIL import Image
+
+    with Image.open(gif) as image:
+        assert image.n_frames == 7  # reset frame + 6 moves of the shortest path
+
+
+def test_train_dqn_on_vectors_and_plain_sb3_load(run_cli, tmp_path):
+    result = run_cli("train", "--env", "CartPole-v1", "--timesteps", "600", "--output", "out", "--no-progress",
+                     "--eval-episodes", "2", "--n-envs", "2",
+                     "--hyperparams", "learning_starts=100", "policy_kwargs={net_arch: [16]}")
+    assert result.returncode == 0, result.stderr
+    run_dir = only_run_dir(tmp_path / "out")
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["algo"] == "dqn" and summary["eval_episodes"] == 2 and summary["total_timesteps"] >= 600
+    assert "success_rate" not in summary
+    code = (
+        "import sys, gymnasium as gym\n"
+        "from stable_baselines3 import DQN\n"
+        f"model = DQN.load({str(run_dir / 'model.zip')!r})\n"
+        "obs, _ = gym.make('CartPole-v1').reset(seed=0)\n"
+        "print(model.predict(obs, deterministic=True)[0], model.policy.q_net.q_net[0].out_features)\n"
+    )
+    loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert loaded.returncode == 0, loaded.stderr
+    assert loaded.stdout.split()[-1] == "16"
+
+
+def test_dqn_on_discrete_observations(run_cli, tmp_path):
+    result = run_cli("train", "--env", "sb3_cv_rl/GridWorld-v0", "--algo", "dqn", "--timesteps", "300",
+                     "--output", "out", "--no-progress", "--eval-episodes", "1",
+                     "--hyperparams", "learning_starts=50")
+    assert result.returncode == 0, result.stderr
+    run_dir = only_run_dir(tmp_path / "out")
+    assert (run_dir / "model.zip").is_file() and run_dir.name.startswith("dqn-s0-")
+    result = run_cli("evaluate", str(run_dir / "model.zip"), "--episodes", "1")
+    assert result.returncode == 0, result.stderr
+
+
+def test_list_envs_prints_every_id_with_spaces(run_cli):
+    from sb3_cv_rl.registration import registered_ids
+
+    result = run_cli("list-envs")
+    assert result.returncode == 0, result.stderr
+    for env_id in registered_ids():
+        assert env_id in result.stdout
+    assert "sb3_cv_rl/GridWorld-v0" in result.stdout and "Discrete(6) | Discrete(4)" in result.stdout
+
+
+def test_ctrl_c_leaves_a_usable_interrupted_run(tmp_path):
+    command = [sys.executable, str(REPO_ROOT / "train.py"), "--env", "CartPole-v1", "--timesteps", "1000000",
+               "--output", "out", "--no-progress", "--hyperparams", "learning_starts=100"]
+    process = subprocess.Popen(command, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while not list((tmp_path / "out").glob("*/.*.partial/config.yaml")) and time.time() < deadline:
+        time.sleep(0.2)
+    time.sleep(3.0)  # inside learn()
+    process.send_signal(signal.SIGINT)
+    stdout, stderr = process.communicate(timeout=120)
+    assert process.returncode == 0, stderr
+    run_dir = only_run_dir(tmp_path / "out")
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["interrupted"] is True
+    assert 0 < summary["total_timesteps"] < 1_000_000
+    assert (run_dir / "model.zip").is_file() and (run_dir / "learning_curve.png").is_file()
+    assert "INTERRUPTED" in stdout.strip().splitlines()[-1]
