@@ -1,4 +1,4 @@
-"""The command line: ``sb3-cv-rl train | evaluate | list-envs`` (``train.py`` is ``train``).
+"""The command line: ``sb3-cv-rl train | evaluate | record | list-envs`` (``train.py`` is ``train``).
 
 Every mistake a user can make ends in one line on stderr and exit status 2.
 """
@@ -101,6 +101,16 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"], help="torch device")
     evaluate.add_argument("--no-progress", action="store_true", help="no progress bar")
 
+    record = commands.add_parser("record", help="write a GIF of random-action episodes of an env")
+    record.add_argument("--env", required=True, metavar="ID", help="environment id")
+    record.add_argument("--out", required=True, metavar="FILE.gif", help="GIF to write")
+    record.add_argument("--episodes", type=_positive_int, default=1, metavar="N", help="episodes (default 1)")
+    record.add_argument("--max-steps", type=_positive_int, default=200, metavar="N",
+                        help="stop each episode after this many steps (default 200)")
+    record.add_argument("--seed", type=int, default=0, metavar="S", help="seed (default 0)")
+    record.add_argument("--env-kwargs", nargs="+", default=[], metavar="KEY=VALUE", help="as for train")
+    record.add_argument("--fps", type=float, default=10.0, help="frames per second of the GIF (default 10)")
+
     commands.add_parser("list-envs", help="list this package's env ids with their spaces")
     return parser
 
@@ -193,6 +203,38 @@ def run_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_record(args: argparse.Namespace) -> int:
+    import gymnasium as gym
+
+    from sb3_cv_rl.training.env_factory import make_env
+    from sb3_cv_rl.training.presets import parse_assignments
+    from sb3_cv_rl.training.video import save_gif
+
+    if Path(args.out).suffix.lower() != ".gif":
+        raise UsageError(f"--out writes a GIF; give a file name ending in .gif, got {args.out!r}")
+    env = make_env(args.env, parse_assignments(args.env_kwargs, "--env-kwargs"), render_mode="rgb_array")
+    if "rgb_array" not in env.metadata.get("render_modes", []):
+        raise UsageError(f"{args.env} cannot render rgb_array frames, so it cannot be recorded")
+    env = gym.wrappers.TimeLimit(env, args.max_steps)
+    env.action_space.seed(args.seed)
+    frames, returns = [], []
+    for episode in range(args.episodes):
+        env.reset(seed=args.seed if episode == 0 else None)
+        frames.append(env.render())
+        total, done = 0.0, False
+        while not done:
+            _, reward, terminated, truncated, _ = env.step(env.action_space.sample())
+            frames.append(env.render())
+            total += float(reward)
+            done = terminated or truncated
+        returns.append(total)
+    env.close()
+    path = save_gif(frames, args.out, fps=args.fps)
+    print(f"{args.env}: {args.episodes} random-action episode(s), {len(frames)} frames, "
+          f"returns {', '.join(f'{r:.2f}' for r in returns)} -> {path}")
+    return 0
+
+
 def run_list_envs(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
@@ -210,7 +252,7 @@ def run_list_envs(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"train": run_train, "evaluate": run_evaluate, "list-envs": run_list_envs}
+COMMANDS = {"train": run_train, "evaluate": run_evaluate, "record": run_record, "list-envs": run_list_envs}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -25,6 +25,17 @@ ENV_SPECS: dict[str, dict[str, Any]] = {
         max_episode_steps=100,
         reward_threshold=1.0,
     ),
+    f"{NAMESPACE}/Driving-v0": dict(
+        # The 2D driving world (pymunk + OpenCV) with gym-carla's sensors; DrivingConfig's
+        # default max_time_episode is 1000.
+        entry_point="sb3_cv_rl.envs.driving.env:DrivingEnv",
+        max_episode_steps=1000,
+    ),
+    f"{NAMESPACE}/DrivingBook-v0": dict(
+        # The same world with the book's gym-carla params (256-pixel sensors, 10 vehicles).
+        entry_point="sb3_cv_rl.envs.driving.env:DrivingBookEnv",
+        max_episode_steps=1000,
+    ),
 }
 
 

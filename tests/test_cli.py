@@ -114,3 +114,14 @@ def test_ctrl_c_leaves_a_usable_interrupted_run(tmp_path):
     assert 0 < summary["total_timesteps"] < 1_000_000
     assert (run_dir / "model.zip").is_file() and (run_dir / "learning_curve.png").is_file()
     assert "INTERRUPTED" in stdout.strip().splitlines()[-1]
+
+
+def test_record_random_episode_gif(run_cli, tmp_path):
+    result = run_cli("record", "--env", "sb3_cv_rl/GridWorld-v0", "--out", "grid.gif", "--max-steps", "5",
+                     "--env-kwargs", "layout=[SFFFF, FFFFG]")
+    assert result.returncode == 0, result.stderr
+    from PIL import Image
+
+    with Image.open(tmp_path / "grid.gif") as image:
+        assert image.n_frames >= 2 and image.size == (5 * 64, 2 * 64)
+    assert "grid.gif" in result.stdout.strip().splitlines()[-1]

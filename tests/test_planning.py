@@ -91,3 +91,17 @@ def test_limited_sweeps_and_bad_input():
         policy_evaluation(env, np.zeros(5), gamma=0.9)
     with pytest.raises(ValueError, match="no transition model"):
         value_iteration(gym.make("CartPole-v1"))
+
+
+def test_finite_horizon_success_under_the_time_limit():
+    env = gym.make("FrozenLake-v1")
+    V_limit, _ = value_iteration(env, gamma=1.0, horizon=100)
+    V_unlimited, _ = value_iteration(env, gamma=1.0, tol=1e-12)
+    assert V_limit[0] == pytest.approx(0.744, abs=1e-3)
+    assert V_unlimited[0] == pytest.approx(14 / 17, abs=1e-6)  # 0.8235...
+    # the greedy policy of gamma = 0.99, followed for 100 steps
+    _, Q = value_iteration(env, gamma=0.99)
+    success = policy_evaluation(env, greedy_policy(Q), gamma=1.0, tol=0.0, max_iterations=100)
+    assert 0.73 < success[0] <= V_limit[0]
+    V_short, _ = value_iteration(gym.make("sb3_cv_rl/GridWorld-v0"), gamma=1.0, horizon=2)
+    assert V_short[0] == 0.0 and V_short[1] == 1.0  # the start is 3 moves away

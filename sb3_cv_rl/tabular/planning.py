@@ -59,22 +59,35 @@ def _backup(T: np.ndarray, R: np.ndarray, D: np.ndarray, V: np.ndarray, gamma: f
 
 
 def value_iteration(
-    env: gym.Env | Any, gamma: float = 0.99, tol: float = 1e-10, max_iterations: int = 100_000
+    env: gym.Env | Any,
+    gamma: float = 0.99,
+    tol: float = 1e-10,
+    max_iterations: int = 100_000,
+    horizon: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Optimal state and action values by value iteration.
 
     Terminal transitions do not bootstrap, so absorbing goal and hole states have value 0.
 
     :param env: an env with a toy_text model ``P``.
-    :param gamma: discount factor in [0, 1).
+    :param gamma: discount factor in [0, 1].
     :param tol: stop when no value changes by more than this in a sweep.
     :param max_iterations: upper bound on sweeps.
+    :param horizon: when given, exactly this many sweeps: ``V`` is then the best return
+        within ``horizon`` steps (with ``gamma=1`` on FrozenLake: the best success
+        probability under a time limit of ``horizon`` steps).
     :return: ``(V, Q)`` of shapes (n_states,) and (n_states, n_actions).
     """
     if not 0.0 <= gamma <= 1.0:
         raise ValueError(f"gamma must be in [0, 1], got {gamma}")
     T, R, D = transition_arrays(env)
     V = np.zeros(T.shape[0])
+    if horizon is not None:
+        Q = _backup(T, R, D, V, gamma)
+        for _ in range(horizon):
+            Q = _backup(T, R, D, V, gamma)
+            V = Q.max(axis=1)
+        return V, Q
     for _ in range(max_iterations):
         Q = _backup(T, R, D, V, gamma)
         new_V = Q.max(axis=1)

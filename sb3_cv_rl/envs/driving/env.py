@@ -1,0 +1,324 @@
+"""``sb3_cv_rl/Driving-v0`` and ``sb3_cv_rl/DrivingBook-v0``: the 2D driving world as a Gymnasium env."""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import Any, Mapping
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from sb3_cv_rl.envs.driving.config import BOOK_SETTINGS, DrivingConfig
+from sb3_cv_rl.envs.driving.rendering import Window, map_raster, panel
+from sb3_cv_rl.envs.driving.road import RoadNetwork, build_town
+from sb3_cv_rl.envs.driving.route import Route, heading_error
+from sb3_cv_rl.envs.driving.sensors import SENSORS, Scene, Sensor
+from sb3_cv_rl.envs.driving.vehicles import EgoVehicle, Traffic, Walkers
+from sb3_cv_rl.envs.driving.world import CAR_LENGTH, World
+
+VEHICLE_FRONT_DISTANCE = 15.0  # [m] centre to centre, along the lane
+
+#: The keys of ``info`` after ``step`` (``reset`` gives the same ones but ``rewards``).
+INFO_KEYS = ("route_completion", "collision", "distance", "speed", "lateral_distance",
+             "is_success", "rewards")
+
+
+class DrivingEnv(gym.Env):
+    """
+    ## Description
+    A small 2D town in pymunk, seen through the sensors gym-carla gives a CARLA car: a forward
+    dashcam, a bird-eye LIDAR image and a state vector. The ego car (4.5 x 2.0 m, kinematic
+    bicycle model) follows a route along lane centres while traffic cars drive their own random
+    routes, keep their distance (IDM) and take turns at intersections. Maps (``town=``): ``grid``
+    (the default, also called ``Town03``: a 4 x 4 grid of two-lane roads, lanes 3.5 m wide, 4-way
+    and T intersections, curved corners, kerbs and buildings, about 270 m across), ``loop`` (a
+    closed circuit with curves) and ``random`` (a closed track drawn from the episode's seed).
+
+    The observation, action, reward and episode end follow gym-carla, so the book's DQN setup
+    carries over; it runs thousands of steps per second on one CPU core instead of 10-20.
+
+    ## Action Space
+    ``discrete=True`` (default): ``Discrete(len(discrete_acc) * len(discrete_steer))``; action ``i``
+    is acceleration ``discrete_acc[i // n_steer]`` m/s^2 and steering command
+    ``discrete_steer[i % n_steer]``. The book's values ``[-1, 0, 1]`` x ``[-0.3, 0, 0.3]`` give 9.
+    ``discrete=False``: ``Box(-1, 1, (2,), float32)``, [acceleration, steering] scaled linearly
+    to ``continuous_accel_range`` and ``continuous_steer_range``. A steering command of 1 is a
+    wheel angle of ``max_steer_angle`` (1.22 rad); the car does not reverse.
+
+    ## Observation Space
+    A ``Dict`` holding the keys named in ``observations`` (default camera, lidar, state); images
+    are ``obs_size`` pixels a side (default 64; 256 with the book's params):
+    - ``camera``: (S, S, 3) uint8, 0-255: forward dashcam, ``camera_fov`` 110 deg, road ahead
+      in perspective with lane markings, kerbs, and cars, walkers and buildings with height.
+    - ``lidar``: (S, S, 3) uint8, 0 or 255: LIDAR image of the ``obs_range`` (32 m) square,
+      ``d_behind`` (12 m) of it behind the car, forward up. Channel 0: points where rays hit
+      obstacles (cars, walkers, kerbs, buildings); 1: drivable ground the rays reach; 2: route.
+    - ``birdeye``: (S, S, 3) uint8, 0-255: semantic top-down view of the same square (roads,
+      lane lines, route blue, traffic green, walkers orange, ego red).
+    - ``lidar_scan``: (``lidar_scan_beams``,) float32 in [0, 1]: 240 beam distances over
+      ``lidar_scan_range`` (50 m) / 50 m, beam 0 straight ahead, counter-clockwise.
+    - ``state``: (4,) float32 in [-out_lane_thres, -1, -5, 0] .. [out_lane_thres, 1, 30, 1]
+      (clipped): ``lateral_distance`` [m] from the route's lane centre (positive to the right),
+      ``-delta_yaw`` [rad] (delta_yaw positive when the car points right of the lane), speed
+      [m/s], ``vehicle_front`` (1 when a car or walker is ahead in the lane within 15 m).
+
+    ## Starting State
+    ``task_mode="random"``: the ego stands still at a random place on a random road lane, with a
+    route of ``route_length`` (600) m whose turns are drawn from the seed; ``"fixed"``: always the
+    same start (the route still varies). Traffic cars start on random lanes at least 12 m apart.
+
+    ## Rewards
+    gym-carla's: ``200 * r_collision + lspeed_lon + 10 * r_fast + r_out + 5 * r_steer
+    + 0.2 * r_lat - 0.1``, with ``r_collision`` -1 on a collision, ``lspeed_lon`` the speed along
+    the lane [m/s], ``r_fast`` -1 above ``desired_speed``, ``r_out`` -1 when
+    ``|lateral_distance| > out_lane_thres``, ``r_steer = -steer^2`` and
+    ``r_lat = -|steer| * lspeed_lon^2``. ``info["rewards"]`` holds these terms.
+
+    ## Episode End
+    Terminated: a collision with a car, walker, kerb or building; ``|lateral_distance|`` beyond
+    ``out_lane_thres`` (2 m); the end of the route reached (``is_success``). Truncated: after
+    ``max_time_episode`` (1000) steps, which is also the registered ``max_episode_steps`` (pass
+    ``max_episode_steps`` to ``gym.make`` as well to go beyond it).
+
+    ## Information
+    ``step`` returns ``info`` with: ``route_completion`` (0-1, share of the route driven),
+    ``collision`` (False, or what was hit: "vehicle", "walker", "kerb", "building"),
+    ``distance`` (m driven along the route), ``speed`` (m/s), ``lateral_distance`` (m),
+    ``is_success`` (the route's end reached), ``rewards`` (the reward terms, a dict).
+    ``reset`` returns the same keys but ``rewards``.
+
+    ## Arguments
+    Every field of :class:`~sb3_cv_rl.envs.driving.config.DrivingConfig` (gym-carla's names and
+    units), as keyword arguments or as a gym-carla ``params`` dict::
+
+        gym.make("sb3_cv_rl/Driving-v0", number_of_vehicles=20, observations=("camera", "state"))
+        gym.make("sb3_cv_rl/Driving-v0", params=BOOK_PARAMS)  # the book's dict, verbatim
+
+    CARLA-only keys (``port``, ``pixor``, ...) are ignored with one warning; other unknown keys
+    and values out of range raise ``ValueError``. ``render_mode="rgb_array"`` returns the panel
+    bird-eye | LIDAR | dashcam, each ``display_size`` pixels; ``"human"`` shows it in a window.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
+
+    def __init__(self, render_mode: str | None = None, params: Mapping[str, Any] | None = None,
+                 **kwargs: Any) -> None:
+        """
+        :param render_mode: None, ``"rgb_array"`` or ``"human"``.
+        :param params: a gym-carla ``params`` dict (e.g. ``BOOK_PARAMS``); keyword arguments
+            override it.
+        :param kwargs: :class:`DrivingConfig` fields.
+        """
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode={render_mode!r}: expected one of "
+                             f"{self.metadata['render_modes']} or None")
+        self.config = config = DrivingConfig.from_params(params, **kwargs)
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / config.dt))}
+        self.sensors: dict[str, Sensor] = {name: SENSORS[name](config) for name in config.observations}
+        self.observation_space = spaces.Dict({name: s.space() for name, s in self.sensors.items()})
+        if config.discrete:
+            self.action_space: spaces.Space = spaces.Discrete(config.n_actions)
+        else:
+            self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self._network: RoadNetwork | None = None
+        self._world: World | None = None
+        self._render_sensors: dict[str, Sensor] | None = None
+        self._window: Window | None = None
+        self._last_scene: Scene | None = None
+        self._observation: dict[str, np.ndarray] = {}
+
+    # ------------------------------------------------------------------ episodes
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        super().reset(seed=seed)
+        c, rng = self.config, self.np_random
+        if self._network is None or c.town == "random":
+            self._network = build_town(c.town, rng)
+            self._world = None
+        network = self._network
+        if self._world is None:
+            self._world = World(network, c.number_of_vehicles, c.number_of_walkers)
+            self._raster = map_raster(network, c.metres_per_pixel)
+            self._building_corners = np.array(network.buildings).reshape(-1, 4, 2)
+            self._building_heights = network.building_heights()
+            self._traffic = Traffic(network, c.number_of_vehicles, c.traffic_speed)
+            self._walkers = Walkers(network, c.number_of_walkers)
+
+        if c.task_mode == "fixed":
+            lane, s = network.road_lanes[0], 5.0
+        else:
+            lane = int(network.road_lanes[int(rng.integers(len(network.road_lanes)))])
+            s = float(rng.uniform(2.0, network.lanes[lane].length - 2.0))
+        self._route = Route.plan(network, lane, s, c.route_length, rng)
+        x, y, heading = (float(v[0]) for v in network.poses(np.array([lane]), np.array([s])))
+        self._ego = EgoVehicle(x, y, heading, max_speed=c.max_speed, max_steer_angle=c.max_steer_angle)
+        ahead = self._route.waypoints(0.0, 3, 6.0)[:, :2]
+        self._traffic.spawn(rng, keep_clear=[(x, y)] + [tuple(p) for p in ahead])
+        self._walkers.spawn(rng)
+        self._world.place((x, y, heading), self._traffic.poses, self._walkers.xy)
+        self._history: deque[np.ndarray] = deque(maxlen=c.max_past_step)
+        self._history.append(self._traffic.corners())
+        self._steps = 0
+        self._progress = 0.0
+        self._collision: str | bool = False
+        self._measure_lane()
+        observation = self._observe()
+        info = self._info()
+        del info["rewards"]
+        if self.render_mode == "human":
+            self.render()
+        return observation, info
+
+    def step(self, action: Any) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        c = self.config
+        acceleration, steer = self._decode(action)
+        ego = self._ego
+        ego.acceleration, ego.steer = acceleration, steer
+
+        lane, lane_s, previous = self._route.lane_at(self._progress)
+        ego_obstacle = (np.array([lane]), np.array([lane_s]), np.array([ego.speed]),
+                        np.array([CAR_LENGTH]))
+        walker_obstacles = self._walkers.obstacles()
+        obstacles = tuple(np.concatenate([e, w]) for e, w in zip(ego_obstacle, walker_obstacles))
+        network = self._network
+        held = {lane} if network.is_connector[lane] else set()
+        if previous >= 0 and network.is_connector[previous] and lane_s < CAR_LENGTH:
+            held.add(previous)
+        vehicle_from = self._traffic.poses.copy()
+        vehicle_to = self._traffic.step(c.dt, self.np_random, obstacles, held)
+        walker_from = self._walkers.xy.copy()
+        walker_to = self._walkers.step(c.dt, self.np_random,
+                                       np.r_[self._traffic.lane, lane], np.r_[self._traffic.s, lane_s])
+        hit = self._world.step(ego, c.dt, c.physics_substeps, vehicle_from, vehicle_to,
+                               walker_from, walker_to)
+        self._history.append(self._traffic.corners())
+        self._steps += 1
+        self._collision = hit if hit is not None else False
+        self._measure_lane()
+
+        lateral = self._lateral
+        direction = np.array([math.cos(self._lane_heading), math.sin(self._lane_heading)])
+        lspeed_lon = float(np.dot(ego.velocity_vector, direction))
+        rewards = {
+            "r_collision": -1.0 if self._collision else 0.0,
+            "lspeed_lon": lspeed_lon,
+            "r_fast": -1.0 if lspeed_lon > c.desired_speed else 0.0,
+            "r_out": -1.0 if abs(lateral) > c.out_lane_thres else 0.0,
+            "r_steer": -steer**2,
+            "r_lat": -abs(steer) * lspeed_lon**2,
+        }
+        reward = (200 * rewards["r_collision"] + rewards["lspeed_lon"] + 10 * rewards["r_fast"]
+                  + rewards["r_out"] + 5 * rewards["r_steer"] + 0.2 * rewards["r_lat"] - 0.1)
+        success = self._progress >= self._route.length and not self._collision
+        terminated = bool(self._collision) or abs(lateral) > c.out_lane_thres or success
+        truncated = self._steps >= c.max_time_episode and not terminated
+        observation = self._observe()
+        info = self._info()
+        info["rewards"] = rewards
+        if self.render_mode == "human":
+            self.render()
+        return observation, float(reward), terminated, truncated, info
+
+    def _decode(self, action: Any) -> tuple[float, float]:
+        c = self.config
+        if c.discrete:
+            index = int(action)
+            n_steer = len(c.discrete_steer)
+            return c.discrete_acc[index // n_steer], c.discrete_steer[index % n_steer]
+        a = np.clip(np.asarray(action, dtype=np.float64).reshape(2), -1.0, 1.0)
+        (a_low, a_high), (s_low, s_high) = c.continuous_accel_range, c.continuous_steer_range
+        return (float(a_low + (a[0] + 1) * 0.5 * (a_high - a_low)),
+                float(s_low + (a[1] + 1) * 0.5 * (s_high - s_low)))
+
+    # ------------------------------------------------------------------ measurements
+    def _measure_lane(self) -> None:
+        """Route progress, lateral distance, heading error and vehicle_front of the ego now."""
+        ego = self._ego
+        s, lateral, heading = self._route.project(
+            np.array([[ego.x, ego.y]]), self._progress - 3.0, self._progress + 6.0 + 2 * ego.speed * self.config.dt)
+        self._progress = float(s[0])
+        self._lateral = float(lateral[0])
+        self._lane_heading = float(heading[0])
+        self._delta_yaw = heading_error(ego.heading, self._lane_heading)
+        self._vehicle_front = self._something_ahead()
+
+    def _something_ahead(self) -> float:
+        others = np.concatenate([self._traffic.poses[:, :2], self._walkers.xy])
+        if len(others) == 0:
+            return 0.0
+        near = others[np.hypot(others[:, 0] - self._ego.x, others[:, 1] - self._ego.y)
+                      < VEHICLE_FRONT_DISTANCE + 5.0]
+        if len(near) == 0:
+            return 0.0
+        s, lateral, _ = self._route.project(near, self._progress, self._progress + VEHICLE_FRONT_DISTANCE + 2.0)
+        ahead = (s - self._progress > 0.0) & (s - self._progress <= VEHICLE_FRONT_DISTANCE)
+        in_lane = np.abs(lateral) < self._network.lane_width / 2
+        return 1.0 if np.any(ahead & in_lane) else 0.0
+
+    def _make_scene(self) -> Scene:
+        c = self.config
+        waypoints = self._route.waypoints(self._progress, c.max_waypt, c.waypoint_spacing)
+        state = np.array([self._lateral, -self._delta_yaw, self._ego.speed, self._vehicle_front])
+        return Scene(c, self._world, self._raster, (self._ego.x, self._ego.y, self._ego.heading),
+                     list(self._history), self._walkers.xy, waypoints, state,
+                     self._building_corners, self._building_heights)
+
+    def _observe(self) -> dict[str, np.ndarray]:
+        self._last_scene = scene = self._make_scene()
+        self._observation = {name: sensor.observe(scene) for name, sensor in self.sensors.items()}
+        return self._observation
+
+    def _info(self) -> dict[str, Any]:
+        return {
+            "route_completion": float(min(max(self._progress / self._route.length, 0.0), 1.0)),
+            "collision": self._collision,
+            "distance": float(self._progress),
+            "speed": float(self._ego.speed),
+            "lateral_distance": float(self._lateral),
+            "is_success": bool(self._progress >= self._route.length and not self._collision),
+            "rewards": {},
+        }
+
+    # ------------------------------------------------------------------ rendering
+    def render(self) -> np.ndarray | None:
+        """The panel bird-eye | LIDAR | dashcam (``rgb_array``), or show it (``human``)."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; "
+                            "make the env with render_mode='rgb_array' or 'human'")
+            return None
+        if self._render_sensors is None:
+            self._render_sensors = {name: SENSORS[name](self.config)
+                                    for name in ("birdeye", "lidar", "camera")}
+        views = []
+        for name in ("birdeye", "lidar", "camera"):
+            if name in self._observation:
+                views.append(self._observation[name])
+            else:
+                views.append(self._render_sensors[name].observe(self._last_scene))
+        frame = panel(views, self.config.display_size)
+        if self.render_mode == "rgb_array":
+            return frame
+        if self._window is None:
+            self._window = Window("sb3_cv_rl driving")
+        self._window.show(frame, self.metadata["render_fps"])
+        return None
+
+    def close(self) -> None:
+        if self._window is not None:
+            self._window.close()
+            self._window = None
+
+
+class DrivingBookEnv(DrivingEnv):
+    """``sb3_cv_rl/DrivingBook-v0``: :class:`DrivingEnv` with the book's settings (256-pixel
+    sensors, 10 cars, the ``Town03``-like default town, actions [-1, 0, 1] x [-0.3, 0, 0.3]).
+
+    Keyword arguments and ``params`` override the book's values.
+    """
+
+    def __init__(self, render_mode: str | None = None, params: Mapping[str, Any] | None = None,
+                 **kwargs: Any) -> None:
+        super().__init__(render_mode=render_mode, params={**BOOK_SETTINGS, **(params or {})}, **kwargs)

@@ -1,0 +1,116 @@
+"""Route planner of the ego car, like gym-carla's: a route along lane centres, turns at
+intersections drawn from the episode's seed, waypoints ahead, and exact lane-relative errors.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sb3_cv_rl.envs.driving.road import RoadNetwork, wrap_angle
+
+
+class Route:
+    """A path along lane centre lines, from a start point for (at least) a given length.
+
+    :param network: the town.
+    :param lanes: the lanes of the route, in order, each a successor of the one before.
+    :param start_s: [m] where on the first lane the route starts.
+    :param length: [m] of the route (the lanes may reach further, for waypoints past the end).
+    """
+
+    def __init__(self, network: RoadNetwork, lanes: list[int], start_s: float, length: float) -> None:
+        self.network = network
+        self.lanes = lanes
+        self.length = length
+        points, headings, lane_of, lane_s, position = [], [], [], [], []
+        for k, index in enumerate(lanes):
+            lane = network.lanes[index]
+            keep = np.arange(len(lane.points)) if k == 0 else np.arange(1, len(lane.points))
+            if k == 0:
+                keep = keep[lane.s > start_s]
+                x, y, h = network.poses(np.array([index]), np.array([start_s]))
+                points.append(np.array([[x[0], y[0]]]))
+                headings.append(h)
+                lane_of.append([index])
+                lane_s.append([start_s])
+                position.append([0])
+            points.append(lane.points[keep])
+            headings.append(lane.headings[keep])
+            lane_of.append(np.full(len(keep), index))
+            lane_s.append(lane.s[keep])
+            position.append(np.full(len(keep), k))
+        self.points = np.concatenate(points)
+        self.headings = np.concatenate(headings)
+        self.lane_of_point = np.concatenate(lane_of).astype(np.int64)
+        self.lane_s_of_point = np.concatenate(lane_s)
+        self.position_of_point = np.concatenate(position).astype(np.int64)  # index in ``lanes``
+        steps = np.hypot(*np.diff(self.points, axis=0).T)
+        self.s = np.concatenate([[0.0], np.cumsum(steps)])
+
+    @classmethod
+    def plan(cls, network: RoadNetwork, lane: int, s: float, length: float,
+             rng: np.random.Generator) -> "Route":
+        """A route from ``s`` metres along ``lane`` for ``length`` metres (plus 60 m of look-ahead),
+        turning at random (uniformly among the ways on) at every node."""
+        lanes = [lane]
+        total = network.lanes[lane].length - s
+        while total < length + 60.0:
+            successors = network.lanes[lanes[-1]].successors
+            lanes.append(successors[int(rng.integers(len(successors)))] if len(successors) > 1
+                         else successors[0])
+            total += network.lanes[lanes[-1]].length
+        return cls(network, lanes, s, length)
+
+    # ------------------------------------------------------------------ queries
+    def project(self, points: np.ndarray, s_from: float, s_to: float
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Closest points of the route between ``s_from`` and ``s_to`` to ``points`` (K, 2).
+
+        :return: route progress ``s`` (K,), signed lateral distance (K,; positive to the right
+            of the route, as gym-carla's in CARLA's frame) and the route's heading there (K,).
+        """
+        i0 = max(int(np.searchsorted(self.s, s_from, side="right")) - 1, 0)
+        i1 = min(int(np.searchsorted(self.s, s_to, side="left")) + 1, len(self.s) - 1)
+        i1 = max(i1, i0 + 1)
+        a, b = self.points[i0:i1], self.points[i0 + 1:i1 + 1]
+        e = b - a
+        rel = points[:, None, :] - a[None, :, :]
+        t = np.clip(np.einsum("kij,ij->ki", rel, e) / np.maximum(np.einsum("ij,ij->i", e, e), 1e-12),
+                    0.0, 1.0)
+        closest = a[None] + t[..., None] * e[None]
+        d2 = np.sum((points[:, None, :] - closest) ** 2, axis=2)
+        best = np.argmin(d2, axis=1)
+        k = np.arange(len(points))
+        tb = t[k, best]
+        seg = i0 + best
+        h0 = self.headings[seg]
+        heading = h0 + tb * wrap_angle(self.headings[seg + 1] - h0)
+        offset = points - closest[k, best]
+        lateral = offset[:, 0] * np.sin(heading) - offset[:, 1] * np.cos(heading)
+        s = self.s[seg] + tb * (self.s[seg + 1] - self.s[seg])
+        return s, lateral, heading
+
+    def waypoints(self, s: float, count: int, spacing: float) -> np.ndarray:
+        """(count, 3) x, y, heading of waypoints every ``spacing`` metres ahead of progress ``s``."""
+        ahead = np.minimum(s + spacing * np.arange(1, count + 1), self.s[-1])
+        x = np.interp(ahead, self.s, self.points[:, 0])
+        y = np.interp(ahead, self.s, self.points[:, 1])
+        i = np.clip(np.searchsorted(self.s, ahead) - 1, 0, len(self.s) - 2)
+        return np.stack([x, y, self.headings[i]], axis=1)
+
+    def lane_at(self, s: float) -> tuple[int, float, int]:
+        """(lane, s along that lane, the route's lane before it or -1) at route progress ``s``."""
+        i = min(max(int(np.searchsorted(self.s, s, side="right")) - 1, 0), len(self.s) - 2)
+        position = int(self.position_of_point[i + 1])
+        lane = self.lanes[position]
+        lane_s = float(self.lane_s_of_point[i + 1] - (self.s[i + 1] - s))
+        previous = self.lanes[position - 1] if position > 0 else -1
+        return lane, min(max(lane_s, 0.0), self.network.lanes[lane].length), previous
+
+
+def heading_error(ego_heading: float, lane_heading: float) -> float:
+    """gym-carla's ``delta_yaw``: positive when the car points to the right of its lane (clockwise)."""
+    return float(wrap_angle(lane_heading - ego_heading))
+
+
+__all__ = ["Route", "heading_error"]

@@ -1,0 +1,244 @@
+"""The ego's sensors, one class each with ``space()`` and ``observe(scene)``, chosen by
+``DrivingConfig.observations``: ``camera``, ``lidar``, ``birdeye``, ``lidar_scan``, ``state``.
+
+A :class:`Scene` holds what the sensors look at for one step and computes the shared parts
+(the ego-aligned window, the other cars' outlines) only when a sensor first asks for them.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import cached_property
+
+import cv2
+import numpy as np
+from gymnasium import spaces
+
+from sb3_cv_rl.envs.driving.config import DrivingConfig
+from sb3_cv_rl.envs.driving.rendering import (
+    BIRDEYE_EGO,
+    BIRDEYE_ROUTE,
+    BIRDEYE_VEHICLE,
+    BIRDEYE_WALKER,
+    BUILDING_COLOUR,
+    SHIFT,
+    VEHICLE_COLOURS,
+    WALKER_COLOUR,
+    Dashcam,
+    EgoWindow,
+    MapRaster,
+)
+from sb3_cv_rl.envs.driving.world import CAR_LENGTH, CAR_WIDTH, WALKER_RADIUS, World, box_corners
+
+VEHICLE_HEIGHT = 1.5  # [m]
+WALKER_HEIGHT = 1.8  # [m]
+
+
+class Scene:
+    """Everything the sensors may look at after one step.
+
+    :param vehicle_history: (N, 4, 2) outlines of the traffic cars, oldest first, newest last.
+    :param walker_xy: (W, 2) walker positions.
+    :param waypoints: (max_waypt, 3) route waypoints ahead (x, y, heading).
+    :param state: (4,) lateral distance, -delta_yaw, speed, vehicle_front (unclipped).
+    """
+
+    def __init__(self, config: DrivingConfig, world: World, raster: MapRaster,
+                 ego: tuple[float, float, float], vehicle_history: list[np.ndarray],
+                 walker_xy: np.ndarray, waypoints: np.ndarray, state: np.ndarray,
+                 building_corners: np.ndarray, building_heights: np.ndarray) -> None:
+        self.config = config
+        self.world = world
+        self.raster = raster
+        self.ego = ego
+        self.vehicle_history = vehicle_history
+        self.walker_xy = walker_xy
+        self.waypoints = waypoints
+        self.state = state
+        self.building_corners = building_corners
+        self.building_heights = building_heights
+
+    @property
+    def vehicle_corners(self) -> np.ndarray:
+        """(N, 4, 2) outlines of the traffic cars now."""
+        return self.vehicle_history[-1]
+
+    @cached_property
+    def window(self) -> EgoWindow:
+        """The ego-aligned square of the LIDAR and bird-eye images."""
+        c = self.config
+        return EgoWindow(*self.ego, c.obs_range, c.d_behind, c.obs_size)
+
+    @cached_property
+    def walker_corners(self) -> np.ndarray:
+        """(W, 4, 2) walkers as small squares (what the LIDAR and dashcam see of them)."""
+        n = len(self.walker_xy)
+        return box_corners(self.walker_xy[:, 0], self.walker_xy[:, 1], np.zeros(n),
+                           2 * WALKER_RADIUS, 2 * WALKER_RADIUS)
+
+    @cached_property
+    def agent_segments(self) -> np.ndarray:
+        """(A, 4) outline segments of the cars and walkers within 60 m."""
+        corners = np.concatenate([self.vehicle_corners, self.walker_corners])
+        if len(corners) == 0:
+            return np.zeros((0, 4))
+        near = np.hypot(corners[:, 0, 0] - self.ego[0], corners[:, 0, 1] - self.ego[1]) < 60.0
+        corners = corners[near]
+        return np.concatenate([corners, np.roll(corners, -1, axis=1)], axis=2).reshape(-1, 4)
+
+    def route_pixels(self) -> np.ndarray:
+        """The route from the ego through the waypoints, as fixed-point window coordinates."""
+        points = np.concatenate([np.array([self.ego[:2]]), self.waypoints[:, :2]])
+        return self.window.fixed(points)
+
+
+class Sensor:
+    """One observation key: its space, and how to read it from a :class:`Scene`."""
+
+    name = ""
+
+    def __init__(self, config: DrivingConfig) -> None:
+        self.config = config
+
+    def space(self) -> spaces.Box:
+        """The Box this sensor's readings lie in."""
+        raise NotImplementedError
+
+    def observe(self, scene: Scene) -> np.ndarray:
+        """The reading for this step."""
+        raise NotImplementedError
+
+
+class ImageSensor(Sensor):
+    """A square RGB uint8 image of ``obs_size`` pixels."""
+
+    def space(self) -> spaces.Box:
+        size = self.config.obs_size
+        return spaces.Box(0, 255, (size, size, 3), np.uint8)
+
+
+class CameraSensor(ImageSensor):
+    """Forward dashcam: road, lane markings, kerbs, and cars, walkers and buildings with height,
+    in perspective (``camera_fov`` degrees, mounted 1.7 m up, 0.8 m ahead of the centre)."""
+
+    name = "camera"
+
+    def __init__(self, config: DrivingConfig) -> None:
+        super().__init__(config)
+        self.dashcam = Dashcam(config.obs_size, config.obs_size, config.camera_fov)
+
+    def observe(self, scene: Scene) -> np.ndarray:
+        n_v, n_w = len(scene.vehicle_corners), len(scene.walker_xy)
+        corners = np.concatenate([scene.vehicle_corners, scene.walker_corners, scene.building_corners])
+        heights = np.concatenate([np.full(n_v, VEHICLE_HEIGHT), np.full(n_w, WALKER_HEIGHT),
+                                  scene.building_heights])
+        colours = ([VEHICLE_COLOURS[i % len(VEHICLE_COLOURS)] for i in range(n_v)]
+                   + [WALKER_COLOUR] * n_w + [BUILDING_COLOUR] * len(scene.building_heights))
+        return self.dashcam.render(scene.raster, scene.ego, corners, heights, colours)
+
+
+class LidarSensor(ImageSensor):
+    """gym-carla's LIDAR image over the ego window: channel 0 (red) the points where rays hit
+    cars, walkers, kerbs or buildings; channel 1 (green) the drivable ground the rays reach;
+    channel 2 (blue) the route waypoints."""
+
+    name = "lidar"
+
+    def __init__(self, config: DrivingConfig) -> None:
+        super().__init__(config)
+        ahead = config.obs_range - config.d_behind
+        self.max_range = math.hypot(max(ahead, config.d_behind), config.obs_range / 2)
+        self.n_rays = config.lidar_rays
+        self.route_width = max(1, int(round(1.0 / config.metres_per_pixel)))
+
+    def observe(self, scene: Scene) -> np.ndarray:
+        size = self.config.obs_size
+        x, y, heading = scene.ego
+        angles = heading + np.arange(self.n_rays) * (2 * math.pi / self.n_rays)
+        distance = scene.world.cast_rays((x, y), angles, self.max_range, scene.agent_segments,
+                                         self.config.lidar_backend)
+        ends = np.stack([x + distance * np.cos(angles), y + distance * np.sin(angles)], axis=1)
+        window = scene.window
+        seen = np.zeros((size, size), np.uint8)
+        cv2.fillPoly(seen, [window.fixed(ends)], 255, cv2.LINE_8, SHIFT)
+        ground = cv2.bitwise_and(
+            window.from_raster(scene.raster, scene.raster.drivable, cv2.INTER_NEAREST), seen)
+        obstacles = np.zeros((size, size), np.uint8)
+        hits = window.to_pixels(ends[distance < self.max_range])
+        cols, rows = np.round(hits).astype(np.int64).T
+        inside = (cols >= 0) & (cols < size) & (rows >= 0) & (rows < size)
+        obstacles[rows[inside], cols[inside]] = 255
+        route = np.zeros((size, size), np.uint8)
+        if self.config.display_route:
+            cv2.polylines(route, [scene.route_pixels()], False, 255, self.route_width,
+                          cv2.LINE_8, SHIFT)
+        return cv2.merge([obstacles, ground, route])
+
+
+class BirdeyeSensor(ImageSensor):
+    """The semantic top-down view of the ego window: roads, lane lines, kerbs, buildings, the
+    route (blue), traffic (green, ``max_past_step`` steps of it), walkers (orange), the ego (red)."""
+
+    name = "birdeye"
+
+    def observe(self, scene: Scene) -> np.ndarray:
+        window = scene.window
+        image = window.from_raster(scene.raster, scene.raster.birdeye, cv2.INTER_NEAREST)
+        if self.config.display_route:
+            cv2.polylines(image, [scene.route_pixels()], False, BIRDEYE_ROUTE,
+                          max(1, int(round(1.0 / self.config.metres_per_pixel))), cv2.LINE_8, SHIFT)
+        history = scene.vehicle_history
+        for age, corners in enumerate(history):
+            if len(corners):
+                shade = (age + 1) / len(history)
+                colour = tuple(int(c * shade) for c in BIRDEYE_VEHICLE)
+                cv2.fillPoly(image, list(window.fixed(corners)), colour, cv2.LINE_8, SHIFT)
+        if len(scene.walker_xy):
+            cv2.fillPoly(image, list(window.fixed(scene.walker_corners)), BIRDEYE_WALKER,
+                         cv2.LINE_8, SHIFT)
+        x, y, heading = scene.ego
+        ego = box_corners(np.array([x]), np.array([y]), np.array([heading]), CAR_LENGTH, CAR_WIDTH)
+        cv2.fillPoly(image, list(window.fixed(ego)), BIRDEYE_EGO, cv2.LINE_8, SHIFT)
+        return image
+
+
+class LidarScanSensor(Sensor):
+    """Raw LIDAR beams as a vector: ``lidar_scan_beams`` distances, normalised by
+    ``lidar_scan_range``; beam 0 points straight ahead, the others follow counter-clockwise."""
+
+    name = "lidar_scan"
+
+    def space(self) -> spaces.Box:
+        return spaces.Box(0.0, 1.0, (self.config.lidar_scan_beams,), np.float32)
+
+    def observe(self, scene: Scene) -> np.ndarray:
+        c = self.config
+        x, y, heading = scene.ego
+        angles = heading + np.arange(c.lidar_scan_beams) * (2 * math.pi / c.lidar_scan_beams)
+        distance = scene.world.cast_rays((x, y), angles, c.lidar_scan_range, scene.agent_segments,
+                                         c.lidar_backend)
+        return (distance / c.lidar_scan_range).astype(np.float32)
+
+
+class StateSensor(Sensor):
+    """gym-carla's state vector [lateral_distance, -delta_yaw, speed, vehicle_front], clipped to
+    its bounds [-out_lane_thres, -1, -5, 0] .. [out_lane_thres, 1, 30, 1]."""
+
+    name = "state"
+
+    def __init__(self, config: DrivingConfig) -> None:
+        super().__init__(config)
+        bound = config.out_lane_thres
+        self.low = np.array([-bound, -1.0, -5.0, 0.0], np.float32)
+        self.high = np.array([bound, 1.0, 30.0, 1.0], np.float32)
+
+    def space(self) -> spaces.Box:
+        return spaces.Box(self.low, self.high, dtype=np.float32)
+
+    def observe(self, scene: Scene) -> np.ndarray:
+        return np.clip(scene.state, self.low, self.high).astype(np.float32)
+
+
+SENSORS: dict[str, type[Sensor]] = {
+    cls.name: cls for cls in (CameraSensor, LidarSensor, BirdeyeSensor, LidarScanSensor, StateSensor)
+}

@@ -1,0 +1,306 @@
+"""Vehicles: the ego's bicycle model, lane-following traffic (IDM + right of way) and walkers.
+
+Traffic is a set of numpy arrays: each car's lane, its progress ``s`` along it, its speed. Each
+step every car takes the acceleration of the Intelligent Driver Model towards the nearest thing
+ahead on its path (another car, the ego, a walker on a crossing, or the stop line of an
+intersection it may not enter yet). A car may enter an intersection only with a reservation
+of its connector lane, granted when no car holds a crossing or merging connector of that
+node, so traffic never crashes into itself.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sb3_cv_rl.envs.driving.road import RoadNetwork
+from sb3_cv_rl.envs.driving.world import CAR_LENGTH, CAR_WIDTH, box_corners
+
+# Intelligent Driver Model parameters
+IDM_ACCELERATION = 2.0  # [m/s^2] maximum acceleration
+IDM_COMFORT_BRAKING = 3.0  # [m/s^2]
+IDM_MAX_BRAKING = 9.0  # [m/s^2] the hardest a car can brake
+IDM_MIN_GAP = 2.0  # [m] bumper to bumper when stopped
+IDM_TIME_GAP = 1.2  # [s]
+STOP_LINE = 1.0  # [m] before the end of a lane, where a car without a reservation stops
+LOOKAHEAD = 60.0  # [m] beyond which leaders are ignored
+WALKER_SPEED = 1.4  # [m/s]
+
+
+@dataclass
+class EgoVehicle:
+    """The ego car: a kinematic bicycle model driven by acceleration and steering.
+
+    :param wheelbase: [m]; the reference point is the centre, half-way between the axles.
+    :param max_speed: [m/s] speed limit; the car does not reverse.
+    :param max_steer_angle: [rad] wheel angle at steering command 1.
+    """
+
+    x: float = 0.0
+    y: float = 0.0
+    heading: float = 0.0
+    speed: float = 0.0
+    acceleration: float = 0.0  # [m/s^2] the command being applied
+    steer: float = 0.0  # [-1, 1] the command being applied
+    wheelbase: float = 2.8
+    max_speed: float = 30.0
+    max_steer_angle: float = 1.22
+
+    def velocity(self, heading: float, dt: float) -> tuple[float, float, float]:
+        """Advance the speed by ``dt`` and return the (vx, vy, yaw rate) to hold for that time."""
+        self.speed = min(max(self.speed + self.acceleration * dt, 0.0), self.max_speed)
+        slip = math.atan(0.5 * math.tan(self.steer * self.max_steer_angle))
+        direction = heading + slip
+        yaw_rate = self.speed * math.sin(slip) / (0.5 * self.wheelbase)
+        return self.speed * math.cos(direction), self.speed * math.sin(direction), yaw_rate
+
+    @property
+    def velocity_vector(self) -> np.ndarray:
+        """(2,) velocity of the car's centre in the world frame (ignoring slip)."""
+        return self.speed * np.array([math.cos(self.heading), math.sin(self.heading)])
+
+
+class Traffic:
+    """Cars that follow lanes and random routes, keep their distance and take turns.
+
+    :param network: the town.
+    :param count: number of cars.
+    :param mean_speed: [m/s] average desired speed; each car draws its own within +-20 %.
+    """
+
+    def __init__(self, network: RoadNetwork, count: int, mean_speed: float) -> None:
+        self.network = network
+        self.count = count
+        self.mean_speed = mean_speed
+        self.lane = np.zeros(count, dtype=np.int64)
+        self.s = np.zeros(count)
+        self.speed = np.zeros(count)
+        self.desired_speed = np.zeros(count)
+        self.next_lane = np.zeros(count, dtype=np.int64)  # the connector chosen at the lane's end
+        self.reserved = np.full(count, -1, dtype=np.int64)  # connector held, -1 none
+        self.poses = np.zeros((count, 3))
+
+    # ------------------------------------------------------------------ episodes
+    def spawn(self, rng: np.random.Generator, keep_clear: list[tuple[float, float]]) -> None:
+        """Place the cars at random on road lanes, 12 m from each other and from ``keep_clear``."""
+        net = self.network
+        taken = [np.asarray(p, dtype=float) for p in keep_clear]
+        for i in range(self.count):
+            for _ in range(1000):
+                lane = int(net.road_lanes[int(rng.integers(len(net.road_lanes)))])
+                length = net.lanes[lane].length
+                s = float(rng.uniform(3.0, max(3.5, length - 8.0)))
+                x, y, _ = net.poses(np.array([lane]), np.array([s]))
+                p = np.array([x[0], y[0]])
+                if all(np.hypot(*(p - q)) > 12.0 for q in taken):
+                    break
+            taken.append(p)
+            self.lane[i], self.s[i] = lane, s
+            self.desired_speed[i] = self.mean_speed * rng.uniform(0.8, 1.2)
+            self.speed[i] = self.desired_speed[i] * rng.uniform(0.0, 0.5)
+            self.next_lane[i] = self._choose(lane, rng)
+        self.reserved[:] = -1
+        self._update_poses()
+
+    def _choose(self, lane: int, rng: np.random.Generator) -> int:
+        successors = self.network.lanes[lane].successors
+        return successors[int(rng.integers(len(successors)))] if len(successors) > 1 else successors[0]
+
+    def _update_poses(self) -> None:
+        if self.count:
+            x, y, h = self.network.poses(self.lane, self.s)
+            self.poses = np.stack([x, y, h], axis=1)
+
+    # ------------------------------------------------------------------ dynamics
+    def step(self, dt: float, rng: np.random.Generator, obstacles: tuple[np.ndarray, ...],
+             held_by_others: set[int]) -> np.ndarray:
+        """Move every car by ``dt`` and return their new poses (N, 3).
+
+        :param obstacles: (lanes, s, speeds, lengths) of other things on lanes: the ego and
+            walkers on crossings.
+        :param held_by_others: connectors the ego is on (traffic gives it the right of way).
+        """
+        if self.count == 0:
+            return self.poses
+        net = self.network
+        ob_lane = np.concatenate([self.lane, obstacles[0]])
+        ob_s = np.concatenate([self.s, obstacles[1]])
+        ob_v = np.concatenate([self.speed, obstacles[2]])
+        ob_len = np.concatenate([np.full(self.count, CAR_LENGTH), obstacles[3]])
+        length = net.lane_lengths[self.lane]
+        remaining = length - self.s
+        # distance from each car's centre to each obstacle's centre along the car's path
+        same = ob_lane[None, :] == self.lane[:, None]
+        ahead = np.where(same, ob_s[None, :] - self.s[:, None], np.inf)
+        ahead[~same | (ahead <= 0)] = np.inf
+        np.fill_diagonal(ahead[:, : self.count], np.inf)
+        on_next = net.successor_matrix[self.lane[:, None], ob_lane[None, :]]
+        ahead = np.minimum(ahead, np.where(on_next, remaining[:, None] + ob_s[None, :], np.inf))
+        after_next = net.connector_exit[self.next_lane]
+        on_after = (ob_lane[None, :] == after_next[:, None]) & (after_next[:, None] >= 0)
+        through = remaining + net.lane_lengths[self.next_lane]
+        ahead = np.minimum(ahead, np.where(on_after, through[:, None] + ob_s[None, :], np.inf))
+        leader = np.argmin(ahead, axis=1)
+        distance = ahead[np.arange(self.count), leader]
+        gap = distance - 0.5 * (CAR_LENGTH + ob_len[leader])
+        leader_speed = np.where(np.isfinite(distance), ob_v[leader], 0.0)
+
+        # right of way: the first car of a lane near its end asks for its connector
+        self._release()
+        held = set(self.reserved[self.reserved >= 0].tolist()) | held_by_others
+        on_road = ~net.is_connector[self.lane]
+        first_in_lane = ~np.any(same[:, : self.count] & (ob_s[None, : self.count] > self.s[:, None]), axis=1)
+        commit = np.maximum(12.0, self.speed**2 / (2 * IDM_COMFORT_BRAKING) + 8.0)
+        asking = on_road & (self.reserved < 0) & (remaining < commit)
+        for i in np.flatnonzero(asking & first_in_lane).tolist():
+            wanted = int(self.next_lane[i])
+            if not (net.conflicts[wanted] & held):
+                self.reserved[i] = wanted
+                held.add(wanted)
+        waiting = on_road & (self.reserved < 0) & (remaining < LOOKAHEAD)
+        stop_gap = remaining - 0.5 * CAR_LENGTH - STOP_LINE
+        wait_here = waiting & (stop_gap < gap)
+        gap = np.where(wait_here, stop_gap, gap)
+        leader_speed = np.where(wait_here, 0.0, leader_speed)
+
+        # slow down for curves ahead
+        desired = np.minimum(self.desired_speed, net.speed_limits[self.lane])
+        soon = remaining < 25.0
+        desired = np.where(soon, np.minimum(desired, net.speed_limits[self.next_lane]), desired)
+        acceleration = idm_acceleration(self.speed, desired, gap, leader_speed)
+        new_speed = np.maximum(self.speed + acceleration * dt, 0.0)
+        self.s = self.s + 0.5 * (self.speed + new_speed) * dt
+        self.speed = new_speed
+        self._advance_lanes(rng)
+        self._update_poses()
+        return self.poses
+
+    def _advance_lanes(self, rng: np.random.Generator) -> None:
+        net = self.network
+        for i in np.flatnonzero(self.s > net.lane_lengths[self.lane]).tolist():
+            while self.s[i] > net.lane_lengths[self.lane[i]]:
+                self.s[i] -= net.lane_lengths[self.lane[i]]
+                if net.is_connector[self.lane[i]]:
+                    self.lane[i] = net.lanes[int(self.lane[i])].successors[0]
+                    self.next_lane[i] = self._choose(int(self.lane[i]), rng)
+                else:
+                    self.lane[i] = self.next_lane[i]
+                    self.next_lane[i] = net.lanes[int(self.lane[i])].successors[0]
+
+    def _release(self) -> None:
+        """A car gives its reservation back once it is clear of the intersection."""
+        net = self.network
+        held = self.reserved >= 0
+        approach = np.where(held, net.connector_entry[np.maximum(self.reserved, 0)], -2)
+        clear = held & ~net.is_connector[self.lane] & (self.lane != approach)
+        clear &= self.s > 0.5 * CAR_LENGTH + 1.0
+        self.reserved[clear] = -1
+
+    def corners(self) -> np.ndarray:
+        """(N, 4, 2) outline corners of the cars."""
+        return box_corners(self.poses[:, 0], self.poses[:, 1], self.poses[:, 2], CAR_LENGTH, CAR_WIDTH)
+
+
+def idm_acceleration(speed: np.ndarray, desired: np.ndarray, gap: np.ndarray,
+                     leader_speed: np.ndarray) -> np.ndarray:
+    """The Intelligent Driver Model's acceleration, limited to [-IDM_MAX_BRAKING, IDM_ACCELERATION]."""
+    wanted_gap = IDM_MIN_GAP + np.maximum(
+        0.0, speed * IDM_TIME_GAP
+        + speed * (speed - leader_speed) / (2 * math.sqrt(IDM_ACCELERATION * IDM_COMFORT_BRAKING)))
+    with np.errstate(divide="ignore"):
+        interaction = np.where(np.isfinite(gap), (wanted_gap / np.maximum(gap, 0.1)) ** 2, 0.0)
+    free = (speed / np.maximum(desired, 0.1)) ** 4
+    return np.clip(IDM_ACCELERATION * (1.0 - free - interaction), -IDM_MAX_BRAKING, IDM_ACCELERATION)
+
+
+class Walkers:
+    """Pedestrians that walk over the town's crossings, wait on the far side, and walk back.
+
+    A walker steps onto the road only when no car (nor the ego) is close to its crossing; cars
+    then stop for it.
+
+    :param network: the town.
+    :param count: number of walkers.
+    """
+
+    def __init__(self, network: RoadNetwork, count: int) -> None:
+        self.network = network
+        self.count = count
+        self.crossing = np.zeros(count, dtype=np.int64)
+        self.t = np.zeros(count)  # 0 at the crossing's start, 1 at its end
+        self.direction = np.ones(count)
+        self.wait = np.zeros(count)
+        self.xy = np.zeros((count, 2))
+        self._starts = np.array([c.start for c in network.crosswalks]).reshape(-1, 2)
+        self._ends = np.array([c.end for c in network.crosswalks]).reshape(-1, 2)
+        self._lengths = np.hypot(*(self._ends - self._starts).T)
+
+    def spawn(self, rng: np.random.Generator) -> None:
+        """Put each walker at one end of a random crossing, waiting a few seconds."""
+        if self.count == 0:
+            return
+        self.crossing = rng.integers(len(self.network.crosswalks), size=self.count)
+        self.t = rng.integers(2, size=self.count).astype(float)
+        self.direction = np.where(self.t > 0.5, -1.0, 1.0)
+        self.wait = rng.uniform(0.0, 6.0, size=self.count)
+        self._update_xy()
+
+    def _update_xy(self) -> None:
+        a, b = self._starts[self.crossing], self._ends[self.crossing]
+        self.xy = a + self.t[:, None] * (b - a)
+
+    def on_road(self) -> np.ndarray:
+        """Which walkers are between the kerbs (half a metre of margin)."""
+        half = self.network.lane_width + 0.5
+        offset = np.abs(self.t - 0.5) * self._lengths[self.crossing]
+        return offset < half
+
+    def obstacles(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(lanes, s, speeds, lengths) of the walkers on the road, one entry per lane they block."""
+        lanes, s = [], []
+        for i in np.flatnonzero(self.on_road()).tolist():
+            for lane, lane_s in self.network.crosswalks[int(self.crossing[i])].lane_s.items():
+                lanes.append(lane)
+                s.append(lane_s)
+        n = len(lanes)
+        return (np.asarray(lanes, dtype=np.int64), np.asarray(s, dtype=float), np.zeros(n),
+                np.full(n, 1.0))
+
+    def step(self, dt: float, rng: np.random.Generator, car_lanes: np.ndarray,
+             car_s: np.ndarray) -> np.ndarray:
+        """Walk for ``dt`` seconds; returns the new positions (W, 2).
+
+        :param car_lanes: lanes of every car (the ego included); ``car_s``: their progress.
+        """
+        if self.count == 0:
+            return self.xy
+        net = self.network
+        waiting = self.wait > 0
+        self.wait = np.maximum(self.wait - dt, 0.0)
+        ready = waiting & (self.wait == 0)
+        for i in np.flatnonzero(ready).tolist():
+            if not self._clear(int(self.crossing[i]), car_lanes, car_s):
+                self.wait[i] = 0.5  # look again in half a second
+        walking = ~waiting
+        self.t = np.where(walking, self.t + self.direction * WALKER_SPEED * dt / self._lengths[self.crossing],
+                          self.t)
+        done = walking & ((self.t >= 1.0) | (self.t <= 0.0))
+        if np.any(done):
+            self.t = np.clip(self.t, 0.0, 1.0)
+            self.direction = np.where(done, -self.direction, self.direction)
+            self.wait = np.where(done, rng.uniform(2.0, 8.0, size=self.count), self.wait)
+        del net
+        self._update_xy()
+        return self.xy
+
+    def _clear(self, crossing: int, car_lanes: np.ndarray, car_s: np.ndarray) -> bool:
+        net = self.network
+        for lane, lane_s in net.crosswalks[crossing].lane_s.items():
+            distance = np.where(car_lanes == lane, lane_s - car_s, np.inf)
+            feeding = net.successor_matrix[car_lanes, lane]
+            distance = np.where(feeding, net.lane_lengths[car_lanes] - car_s + lane_s, distance)
+            if np.any((distance > -4.0) & (distance < 30.0)):
+                return False
+        return True

@@ -1,0 +1,247 @@
+"""The physical world: a pymunk ``Space`` with the town's scenery, the ego car and the traffic.
+
+pymunk does what it is good at here: bodies, the static scenery on ``space.static_body`` and
+collision detection. The ego is a dynamic body whose velocity the bicycle model sets each
+substep; its shape is a sensor, so pymunk reports contacts without pushing it around. Traffic
+cars and walkers are kinematic bodies moved by velocity along their lanes and crossings.
+
+The same scenery is kept as flat numpy segment arrays for the LIDAR, which intersects all its
+rays with the nearby segments at once (``lidar_backend="numpy"``, the default: measured about
+10x faster than one ``segment_query_first`` per ray, ``lidar_backend="pymunk"``; both agree).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pymunk
+
+from sb3_cv_rl.envs.driving.road import RoadNetwork
+
+# Collision types, and ShapeFilter categories (bit masks) of the same things.
+KERB, BUILDING, EGO, VEHICLE, WALKER = 1, 2, 3, 4, 5
+CATEGORY = {KERB: 0b00001, BUILDING: 0b00010, EGO: 0b00100, VEHICLE: 0b01000, WALKER: 0b10000}
+KIND_NAMES = {KERB: "kerb", BUILDING: "building", VEHICLE: "vehicle", WALKER: "walker"}
+#: What the ego's LIDAR rays can hit: everything but the ego itself.
+LIDAR_FILTER = pymunk.ShapeFilter(mask=pymunk.ShapeFilter.ALL_MASKS() ^ CATEGORY[EGO])
+
+CAR_LENGTH, CAR_WIDTH = 4.5, 2.0  # [m]
+WALKER_RADIUS = 0.35  # [m]
+KERB_RADIUS = 0.0  # [m] kerbs are lines: the LIDAR backends then agree exactly
+CELL_SIZE = 10.0  # [m] of the grid that culls scenery segments around the LIDAR
+
+
+def box_corners(x: np.ndarray, y: np.ndarray, heading: np.ndarray, length: float,
+                width: float) -> np.ndarray:
+    """(N, 4, 2) corners of boxes centred at (x, y) facing ``heading``: front-left, front-right,
+    rear-right, rear-left."""
+    c, s = np.cos(heading), np.sin(heading)
+    local = np.array([[length / 2, width / 2], [length / 2, -width / 2],
+                      [-length / 2, -width / 2], [-length / 2, width / 2]])
+    px = x[:, None] + local[None, :, 0] * c[:, None] - local[None, :, 1] * s[:, None]
+    py = y[:, None] + local[None, :, 0] * s[:, None] + local[None, :, 1] * c[:, None]
+    return np.stack([px, py], axis=2)
+
+
+class World:
+    """Owns the pymunk ``Space`` of one town: scenery, ego, traffic and walker bodies.
+
+    :param network: the town.
+    :param n_vehicles: traffic cars (their bodies are made once and reused every episode).
+    :param n_walkers: walkers.
+    """
+
+    def __init__(self, network: RoadNetwork, n_vehicles: int, n_walkers: int) -> None:
+        self.network = network
+        self.space = pymunk.Space()
+        self.space.gravity = (0.0, 0.0)
+        self.segments, kinds = network.static_segments()
+        self.segment_kinds = np.where(kinds == 0, KERB, BUILDING).astype(np.int8)
+        static = self.space.static_body
+        scenery: list[pymunk.Shape] = []
+        for x0, y0, x1, y1 in self.segments[kinds == 0].tolist():
+            shape = pymunk.Segment(static, (x0, y0), (x1, y1), KERB_RADIUS)
+            shape.collision_type = KERB
+            shape.filter = pymunk.ShapeFilter(categories=CATEGORY[KERB])
+            scenery.append(shape)
+        for box in network.buildings:
+            shape = pymunk.Poly(static, [tuple(p) for p in box])
+            shape.collision_type = BUILDING
+            shape.filter = pymunk.ShapeFilter(categories=CATEGORY[BUILDING])
+            scenery.append(shape)
+        self.space.add(*scenery)
+
+        mass = 1500.0
+        self.ego_body = pymunk.Body(mass, pymunk.moment_for_box(mass, (CAR_LENGTH, CAR_WIDTH)))
+        self.ego_shape = pymunk.Poly.create_box(self.ego_body, (CAR_LENGTH, CAR_WIDTH))
+        self.ego_shape.sensor = True  # contacts are reported, the bicycle model alone moves it
+        self.ego_shape.collision_type = EGO
+        self.ego_shape.filter = pymunk.ShapeFilter(categories=CATEGORY[EGO])
+        self.space.add(self.ego_body, self.ego_shape)
+
+        self.vehicle_bodies = [self._kinematic(pymunk.Poly.create_box(None, (CAR_LENGTH, CAR_WIDTH)),
+                                               VEHICLE) for _ in range(n_vehicles)]
+        self.walker_bodies = [self._kinematic(pymunk.Circle(None, WALKER_RADIUS), WALKER)
+                              for _ in range(n_walkers)]
+        self.collision: str | None = None
+        for kind in (KERB, BUILDING, VEHICLE, WALKER):
+            self.space.on_collision(EGO, kind, begin=self._on_ego_contact, data=KIND_NAMES[kind])
+        self._cell_tables: dict[float, tuple[np.ndarray, list[np.ndarray]]] = {}
+
+    def _kinematic(self, shape: pymunk.Shape, kind: int) -> pymunk.Body:
+        body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        shape.body = body
+        shape.collision_type = kind
+        shape.filter = pymunk.ShapeFilter(categories=CATEGORY[kind])
+        self.space.add(body, shape)
+        return body
+
+    def _on_ego_contact(self, arbiter: pymunk.Arbiter, space: pymunk.Space, kind: str) -> None:
+        if self.collision is None:
+            self.collision = kind
+
+    # ------------------------------------------------------------------ moving things
+    def place(self, ego_pose: tuple[float, float, float], vehicle_poses: np.ndarray,
+              walker_xy: np.ndarray) -> None:
+        """Teleport every body (at reset). Poses are rows of (x, y, heading)."""
+        self.ego_body.position = (ego_pose[0], ego_pose[1])
+        self.ego_body.angle = ego_pose[2]
+        self.ego_body.velocity = (0.0, 0.0)
+        self.ego_body.angular_velocity = 0.0
+        for body, (x, y, h) in zip(self.vehicle_bodies, vehicle_poses):
+            body.position, body.angle = (x, y), h
+            body.velocity, body.angular_velocity = (0.0, 0.0), 0.0
+        for body, (x, y) in zip(self.walker_bodies, walker_xy):
+            body.position, body.velocity = (x, y), (0.0, 0.0)
+        self.collision = None
+
+    def step(self, ego, dt: float, substeps: int, vehicle_from: np.ndarray,
+             vehicle_to: np.ndarray, walker_from: np.ndarray, walker_to: np.ndarray) -> str | None:
+        """Advance ``dt`` seconds in ``substeps`` pymunk steps; returns what the ego hit, if anything.
+
+        :param ego: the :class:`~sb3_cv_rl.envs.driving.vehicles.EgoVehicle`, integrated here.
+        :param vehicle_from: (N, 3) traffic poses now; ``vehicle_to``: after ``dt``.
+        :param walker_from: (W, 2) walker positions now; ``walker_to``: after ``dt``.
+        """
+        self.collision = None
+        if len(self.vehicle_bodies):
+            velocity = (vehicle_to[:, :2] - vehicle_from[:, :2]) / dt
+            spin = ((vehicle_to[:, 2] - vehicle_from[:, 2] + math.pi) % (2 * math.pi) - math.pi) / dt
+            for body, (vx, vy), w in zip(self.vehicle_bodies, velocity.tolist(), spin.tolist()):
+                body.velocity = (vx, vy)
+                body.angular_velocity = w
+        if len(self.walker_bodies):
+            for body, (vx, vy) in zip(self.walker_bodies, ((walker_to - walker_from) / dt).tolist()):
+                body.velocity = (vx, vy)
+        h = dt / substeps
+        body = self.ego_body
+        for _ in range(substeps):
+            vx, vy, w = ego.velocity(body.angle, h)
+            body.velocity = (vx, vy)
+            body.angular_velocity = w
+            self.space.step(h)
+        x, y = body.position
+        ego.x, ego.y, ego.heading = x, y, (body.angle + math.pi) % (2 * math.pi) - math.pi
+        return self.collision
+
+    # ------------------------------------------------------------------ LIDAR
+    def nearby_segments(self, x: float, y: float, max_range: float) -> np.ndarray:
+        """(S, 4) scenery segments that can be within ``max_range`` of (x, y)."""
+        table = self._cell_tables.get(max_range)
+        if table is None:
+            table = self._cell_tables[max_range] = self._build_cells(max_range)
+        shape, cells = table
+        x0, y0 = self.network.bounds[:2]
+        i = min(max(int((x - x0) // CELL_SIZE), 0), shape[1] - 1)
+        j = min(max(int((y - y0) // CELL_SIZE), 0), shape[0] - 1)
+        return cells[j * shape[1] + i]
+
+    def _build_cells(self, max_range: float) -> tuple[tuple[int, int], list[np.ndarray]]:
+        x0, y0, x1, y1 = self.network.bounds
+        nx, ny = int(math.ceil((x1 - x0) / CELL_SIZE)), int(math.ceil((y1 - y0) / CELL_SIZE))
+        cx = x0 + (np.arange(nx) + 0.5) * CELL_SIZE
+        cy = y0 + (np.arange(ny) + 0.5) * CELL_SIZE
+        centres = np.stack(np.meshgrid(cx, cy), axis=-1).reshape(-1, 2)
+        d = point_segment_distance(centres, self.segments)
+        reach = max_range + CELL_SIZE / math.sqrt(2) + 1e-6
+        cells = [self.segments[row <= reach] for row in d]
+        return (ny, nx), cells
+
+    def cast_rays(self, origin: tuple[float, float], angles: np.ndarray, max_range: float,
+                  agent_segments: np.ndarray, backend: str = "numpy") -> np.ndarray:
+        """Distance along each ray (world angles ``angles``, evenly spaced over 2 pi, increasing)
+        to the first kerb, building, car or walker, or ``max_range``.
+
+        :param agent_segments: (A, 4) outline segments of the other cars and walkers.
+        :param backend: ``numpy`` (vectorised) or ``pymunk`` (``segment_query_first`` per ray).
+        """
+        if backend == "pymunk":
+            return self._cast_rays_pymunk(origin, angles, max_range)
+        segments = self.nearby_segments(origin[0], origin[1], max_range)
+        if len(agent_segments):
+            segments = np.concatenate([segments, agent_segments])
+        return cast_rays(origin, float(angles[0]), len(angles), max_range, segments)
+
+    def _cast_rays_pymunk(self, origin: tuple[float, float], angles: np.ndarray,
+                          max_range: float) -> np.ndarray:
+        ox, oy = origin
+        out = np.full(len(angles), max_range)
+        query = self.space.segment_query_first
+        for k, a in enumerate(angles.tolist()):
+            hit = query((ox, oy), (ox + max_range * math.cos(a), oy + max_range * math.sin(a)),
+                        0.0, LIDAR_FILTER)
+            if hit is not None and hit.shape.collision_type != EGO:
+                out[k] = hit.alpha * max_range
+        return out
+
+
+def point_segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
+    """(P, S) distances from points (P, 2) to segments (S, 4)."""
+    p0, p1 = segments[None, :, :2], segments[None, :, 2:]
+    e = p1 - p0
+    rel = points[:, None, :] - p0
+    t = np.clip(np.sum(rel * e, axis=2) / np.maximum(np.sum(e * e, axis=2), 1e-12), 0.0, 1.0)
+    closest = p0 + t[..., None] * e
+    return np.hypot(*(points[:, None, :] - closest).transpose(2, 0, 1))
+
+
+def cast_rays(origin: tuple[float, float], first_angle: float, n_rays: int, max_range: float,
+              segments: np.ndarray) -> np.ndarray:
+    """Distances of ``n_rays`` rays from ``origin`` (angles ``first_angle + k * 2 pi / n_rays``) to
+    the nearest of ``segments`` (S, 4), capped at ``max_range``.
+
+    Each segment is intersected only with the rays inside the angle it spans as seen from the
+    origin, so the work grows with rays + segments, not rays x segments.
+    """
+    out = np.full(n_rays, max_range)
+    if len(segments) == 0:
+        return out
+    x0 = segments[:, 0] - origin[0]
+    y0 = segments[:, 1] - origin[1]
+    ex = segments[:, 2] - segments[:, 0]
+    ey = segments[:, 3] - segments[:, 1]
+    a0 = np.arctan2(y0, x0)
+    span = np.arctan2(y0 + ey, x0 + ex) - a0
+    span = (span + math.pi) % (2 * math.pi) - math.pi
+    start = np.where(span >= 0, a0, a0 + span) - first_angle
+    step = 2 * math.pi / n_rays
+    k0 = np.ceil(start / step)
+    counts = (np.floor((start + np.abs(span)) / step) - k0 + 1).astype(np.int64)
+    np.maximum(counts, 0, out=counts)
+    total = int(counts.sum())
+    if total == 0:
+        return out
+    seg = np.repeat(np.arange(len(segments)), counts)
+    first = np.cumsum(counts) - counts
+    k = np.arange(total) - np.repeat(first, counts) + np.repeat(k0.astype(np.int64), counts)
+    ray = k % n_rays
+    angles = first_angle + np.arange(n_rays) * step
+    dx, dy = np.cos(angles)[ray], np.sin(angles)[ray]
+    den = dx * ey[seg] - dy * ex[seg]
+    num = (x0 * ey - y0 * ex)[seg]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = num / den
+    t[~(t > 0)] = np.inf
+    np.minimum.at(out, ray, t)
+    return out
