@@ -74,13 +74,14 @@ def resolve_preset(
     :param valid_learner_keys: the learner constructor's arguments a user may set.
     :raises UsageError: an override names a key that is neither a run key nor a learner one.
     """
-    valid = sorted(set(valid_learner_keys) | set(RUN_KEYS))
+    table = preset_table(algo)
+    run_keys = {key for key in RUN_KEYS if key in table["default"]}  # "policy" only where there is one
+    valid = sorted(set(valid_learner_keys) | run_keys)
     unknown = sorted(set(overrides) - set(valid))
     if unknown:
         raise UsageError(
             f"unknown --hyperparams key(s) {', '.join(unknown)} for {algo}; valid keys: {', '.join(valid)}"
         )
-    table = preset_table(algo)
     settings = {**table["default"], **table.get(env_id, {}), **overrides}
     settings = {key: _yaml_float(value) for key, value in settings.items()}
     n_timesteps = settings.pop("n_timesteps")

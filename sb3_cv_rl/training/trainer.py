@@ -143,14 +143,21 @@ def train(settings: TrainSettings) -> dict[str, Any]:
             "train_episodes": len(log.rows),
             "interrupted": interrupted,
         }
-        if interrupted or eval_episodes == 0:
+        evaluation = None
+        if not interrupted and eval_episodes > 0:
+            eval_env = make_env(settings.env_id, settings.env_kwargs)
+            try:
+                evaluation = evaluate(model, eval_env, eval_episodes, seed=settings.seed + EVAL_SEED_OFFSET,
+                                      progress_bar=settings.progress and eval_episodes >= 50)
+            except KeyboardInterrupt:
+                summary["interrupted"] = True
+                print("\ninterrupted: evaluation skipped", file=sys.stderr)
+            finally:
+                eval_env.close()
+        if evaluation is None:
             summary.update({"eval_episodes": 0, "mean_return": None, "std_return": None})
         else:
-            eval_env = make_env(settings.env_id, settings.env_kwargs)
-            result = evaluate(model, eval_env, eval_episodes, seed=settings.seed + EVAL_SEED_OFFSET,
-                              progress_bar=settings.progress and eval_episodes >= 50)
-            eval_env.close()
-            summary.update(result.summary())
+            summary.update(evaluation.summary())
         summary["run_dir"] = str(folder.final_path)
         folder.write_json(runs.SUMMARY_FILE, summary)
         folder.finish()

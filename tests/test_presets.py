@@ -1,0 +1,71 @@
+"""Presets: every YAML entry is a valid setting, and --hyperparams values parse as YAML."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from sb3_cv_rl.errors import UsageError
+from sb3_cv_rl.training.algorithms import ALGOS, learner_keys, learning_rate_schedule, policy_for
+from sb3_cv_rl.training.presets import RUN_KEYS, parse_assignments, preset_table, resolve_preset
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_every_preset_key_is_a_learner_or_run_key(algo):
+    valid = set(learner_keys(algo)) | set(RUN_KEYS)
+    table = preset_table(algo)
+    assert "default" in table
+    for env_id, entry in table.items():
+        assert set(entry) <= valid, (env_id, set(entry) - valid)
+        if env_id != "default":
+            gym.spec(env_id)  # the id exists
+
+
+def test_env_entry_is_merged_over_default():
+    preset = resolve_preset("qlearning", "sb3_cv_rl/FrozenLake-v0", {"gamma": 0.5}, learner_keys("qlearning"))
+    assert preset.n_timesteps == 20_000
+    assert preset.learner_kwargs["gamma"] == 0.5  # override wins
+    assert preset.learner_kwargs["exploration"] == "exponential"  # env entry over default
+    assert preset.learner_kwargs["exploration_initial_eps"] == 1.0  # from default
+    fallback = resolve_preset("qlearning", "Taxi-v3", {}, learner_keys("qlearning"))
+    assert fallback.n_timesteps == preset_table("qlearning")["default"]["n_timesteps"]
+
+
+def test_parse_assignments_uses_yaml_types():
+    parsed = parse_assignments(
+        ["lr=1e-3", "n=5", "flag=true", "name=abc", "arch=[64, 64]", "kw={net_arch: [32]}", "x=1.5E2"], "--hyperparams"
+    )
+    assert parsed == {"lr": 1e-3, "n": 5, "flag": True, "name": "abc", "arch": [64, 64],
+                      "kw": {"net_arch": [32]}, "x": 150.0}
+
+
+def test_parse_assignments_never_evaluates_code():
+    parsed = parse_assignments(["x=__import__('os').system('echo hi')"], "--hyperparams")
+    assert parsed["x"] == "__import__('os').system('echo hi')"
+
+
+@pytest.mark.parametrize("pair", ["novalue", "=3", "k=[1, 2"])
+def test_parse_assignments_errors(pair):
+    with pytest.raises(UsageError, match="--env-kwargs"):
+        parse_assignments([pair], "--env-kwargs")
+
+
+def test_policy_follows_the_observation_space():
+    class Fake:
+        def __init__(self, space):
+            self.observation_space = space
+    assert policy_for(Fake(gym.spaces.Box(0, 1, (4,), np.float32)), "auto") == "MlpPolicy"
+    assert policy_for(Fake(gym.spaces.Box(0, 255, (64, 64, 3), np.uint8)), None) == "CnnPolicy"
+    assert policy_for(Fake(gym.spaces.Dict({"a": gym.spaces.Discrete(2)})), "auto") == "MultiInputPolicy"
+    assert policy_for(Fake(gym.spaces.Discrete(3)), "auto") == "MlpPolicy"
+    assert policy_for(Fake(gym.spaces.Discrete(3)), "CnnPolicy") == "CnnPolicy"
+
+
+def test_learning_rate_schedules():
+    assert learning_rate_schedule(0.01) == 0.01
+    schedule = learning_rate_schedule("linear:0.01")
+    assert schedule(1.0) == pytest.approx(0.01) and schedule(0.0) == pytest.approx(0.0)
+    assert learning_rate_schedule("linear:0.01:0.001")(0.0) == pytest.approx(0.001)
+    with pytest.raises(UsageError, match="linear:START"):
+        learning_rate_schedule("cosine:0.1")
