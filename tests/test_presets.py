@@ -28,7 +28,7 @@ def test_env_entry_is_merged_over_default():
     assert preset.learner_kwargs["gamma"] == 0.5  # override wins
     assert preset.learner_kwargs["exploration"] == "exponential"  # env entry over default
     assert preset.learner_kwargs["exploration_initial_eps"] == 1.0  # from default
-    fallback = resolve_preset("qlearning", "Taxi-v3", {}, learner_keys("qlearning"))
+    fallback = resolve_preset("qlearning", "Taxi-v4", {}, learner_keys("qlearning"))
     assert fallback.n_timesteps == preset_table("qlearning")["default"]["n_timesteps"]
 
 

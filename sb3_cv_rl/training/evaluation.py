@@ -42,6 +42,17 @@ class EvaluationResult:
         return result
 
 
+def grid_map(env: gym.Env) -> np.ndarray | None:
+    """The cell map ``desc`` of a toy_text grid whose states are its cells (FrozenLake, the
+    grid world), or None for any other env (Taxi's ``desc`` is a picture, not its states)."""
+    unwrapped = env.unwrapped
+    desc = getattr(unwrapped, "desc", None)
+    space = env.observation_space
+    if desc is None or not isinstance(space, gym.spaces.Discrete) or np.asarray(desc).size != space.n:
+        return None
+    return np.asarray(desc)
+
+
 def episode_success(env: gym.Env, info: dict[str, Any], terminated: bool) -> bool | None:
     """Whether an episode that just ended succeeded, or None when the env does not say.
 
@@ -50,10 +61,9 @@ def episode_success(env: gym.Env, info: dict[str, Any], terminated: bool) -> boo
     """
     if "is_success" in info:
         return bool(info["is_success"])
-    unwrapped = env.unwrapped
-    desc = getattr(unwrapped, "desc", None)
-    if desc is not None and hasattr(unwrapped, "s"):
-        return bool(terminated and np.asarray(desc).ravel()[int(unwrapped.s)] == b"G")
+    desc = grid_map(env)
+    if desc is not None and hasattr(env.unwrapped, "s"):
+        return bool(terminated and desc.ravel()[int(env.unwrapped.s)] == b"G")
     return None
 
 

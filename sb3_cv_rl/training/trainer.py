@@ -16,7 +16,7 @@ from sb3_cv_rl.errors import UsageError
 from sb3_cv_rl.training import algorithms, plots, runs
 from sb3_cv_rl.training.env_factory import make_env, make_vec_env, resolve_env_id
 from sb3_cv_rl.training.episode_log import EpisodeLog, RecordEpisodes
-from sb3_cv_rl.training.evaluation import evaluate
+from sb3_cv_rl.training.evaluation import evaluate, grid_map
 from sb3_cv_rl.training.presets import resolve_preset
 
 #: Evaluation episodes are seeded apart from training's, so they are fresh episodes.
@@ -88,7 +88,7 @@ def train(settings: TrainSettings) -> dict[str, Any]:
     total_timesteps = settings.timesteps or preset.n_timesteps
     eval_episodes = preset.eval_episodes if settings.eval_episodes is None else settings.eval_episodes
     policy = algorithms.policy_for(probe, preset.policy) if algo == "dqn" else None
-    tabular_map = getattr(probe.unwrapped, "desc", None) if algo == "qlearning" else None
+    tabular_map = grid_map(probe) if algo == "qlearning" else None
     probe.close()
 
     # 2. Build the learner, then open the run folder.

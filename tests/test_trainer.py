@@ -1,0 +1,57 @@
+"""The trainer in-process: run folders on several kinds of Discrete env, and atomic writes."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from sb3_cv_rl.errors import UsageError
+from sb3_cv_rl.training.trainer import TrainSettings, summary_line, train
+
+
+def test_taxi_has_no_map_picture_and_no_success_rate(tmp_path):
+    summary = train(TrainSettings(env_id="Taxi-v4", timesteps=2000, eval_episodes=2, output=str(tmp_path),
+                                  progress=False))
+    run_dir = tmp_path / "Taxi-v4" / summary["run_dir"].split("/")[-1]
+    files = {p.name for p in run_dir.iterdir()}
+    assert files == {"qtable.npz", "config.yaml", "progress.csv", "learning_curve.png", "summary.json"}
+    assert "success_rate" not in summary and summary["eval_episodes"] == 2
+
+
+def test_slippery_lake_with_a_custom_map(tmp_path):
+    summary = train(TrainSettings(env_id="FrozenLake-v1", timesteps=3000, eval_episodes=20, output=str(tmp_path),
+                                  env_kwargs={"desc": ["SF", "HG"]}, progress=False))
+    assert 0.0 <= summary["success_rate"] <= 1.0
+    summary_file = next((tmp_path / "FrozenLake-v1").glob("*/summary.json"))
+    assert json.loads(summary_file.read_text()) == summary
+
+
+def test_no_partial_folders_are_left(tmp_path):
+    train(TrainSettings(env_id="sb3_cv_rl/GridWorld-v0", eval_episodes=5, output=str(tmp_path), progress=False))
+    names = [p.name for p in tmp_path.rglob("*")]
+    assert not [n for n in names if "partial" in n or ".tmp-" in n]
+
+
+def test_same_seed_same_result(tmp_path):
+    def run(folder):
+        return train(TrainSettings(env_id="FrozenLake-v1", seed=5, timesteps=4000, eval_episodes=50,
+                                   output=str(tmp_path / folder), progress=False))
+
+    first, second = run("a"), run("b")
+    for key in ("mean_return", "success_rate", "train_episodes", "total_timesteps"):
+        assert first[key] == second[key]
+
+
+def test_n_envs_is_rejected_for_tabular(tmp_path):
+    with pytest.raises(UsageError, match="--n-envs applies to dqn only"):
+        train(TrainSettings(env_id="sb3_cv_rl/GridWorld-v0", n_envs=2, output=str(tmp_path), progress=False))
+    assert not any(tmp_path.iterdir())
+
+
+def test_summary_line_mentions_every_figure():
+    line = summary_line({"env_id": "E", "algo": "dqn", "seed": 1, "mean_return": 2.0, "std_return": 0.5,
+                         "success_rate": 0.25, "route_completion": 0.5, "collision_rate": 0.1,
+                         "eval_episodes": 4, "total_timesteps": 10, "wall_time_s": 1.0, "run_dir": "runs/x"})
+    assert line == ("E dqn seed 1: mean return 2.000 ± 0.500 success 0.250 route 0.500 collisions 0.100 "
+                    "over 4 episodes | 10 steps in 1.0 s | runs/x")
