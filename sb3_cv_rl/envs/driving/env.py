@@ -11,7 +11,7 @@ import numpy as np
 from gymnasium import spaces
 
 from sb3_cv_rl.envs.driving.config import BOOK_SETTINGS, DrivingConfig
-from sb3_cv_rl.envs.driving.rendering import Window, map_raster, panel
+from sb3_cv_rl.envs.driving.rendering import Window, map_raster, panel, walls_of
 from sb3_cv_rl.envs.driving.road import RoadNetwork, build_town
 from sb3_cv_rl.envs.driving.route import Route, heading_error
 from sb3_cv_rl.envs.driving.sensors import SENSORS, Scene, Sensor
@@ -140,10 +140,10 @@ class DrivingEnv(gym.Env):
             self._world = None
         network = self._network
         if self._world is None:
-            self._world = World(network, c.number_of_vehicles, c.number_of_walkers)
+            reach = max(c.obs_range, c.lidar_scan_range) + 10.0 if c.lidar_backend == "pymunk" else 25.0
+            self._world = World(network, c.number_of_vehicles, c.number_of_walkers, sync_radius=reach)
             self._raster = map_raster(network, c.metres_per_pixel)
-            self._building_corners = np.array(network.buildings).reshape(-1, 4, 2)
-            self._building_heights = network.building_heights()
+            self._walls = walls_of(network)
             self._traffic = Traffic(network, c.number_of_vehicles, c.traffic_speed)
             self._walkers = Walkers(network, c.number_of_walkers)
 
@@ -181,8 +181,10 @@ class DrivingEnv(gym.Env):
         lane, lane_s, previous = self._route.lane_at(self._progress)
         ego_obstacle = (np.array([lane]), np.array([lane_s]), np.array([ego.speed]),
                         np.array([CAR_LENGTH]))
-        walker_obstacles = self._walkers.obstacles()
-        obstacles = tuple(np.concatenate([e, w]) for e, w in zip(ego_obstacle, walker_obstacles))
+        obstacles = ego_obstacle
+        if self._walkers.count:
+            walker_obstacles = self._walkers.obstacles()
+            obstacles = tuple(np.concatenate([e, w]) for e, w in zip(ego_obstacle, walker_obstacles))
         network = self._network
         held = {lane} if network.is_connector[lane] else set()
         if previous >= 0 and network.is_connector[previous] and lane_s < CAR_LENGTH:
@@ -190,8 +192,8 @@ class DrivingEnv(gym.Env):
         vehicle_from = self._traffic.poses.copy()
         vehicle_to = self._traffic.step(c.dt, self.np_random, obstacles, held)
         walker_from = self._walkers.xy.copy()
-        walker_to = self._walkers.step(c.dt, self.np_random,
-                                       np.r_[self._traffic.lane, lane], np.r_[self._traffic.s, lane_s])
+        walker_to = self._walkers.step(c.dt, self.np_random, self._traffic.lane, self._traffic.s,
+                                       lane, lane_s)
         hit = self._world.step(ego, c.dt, c.physics_substeps, vehicle_from, vehicle_to,
                                walker_from, walker_to)
         self._history.append(self._traffic.corners())
@@ -237,34 +239,32 @@ class DrivingEnv(gym.Env):
     def _measure_lane(self) -> None:
         """Route progress, lateral distance, heading error and vehicle_front of the ego now."""
         ego = self._ego
-        s, lateral, heading = self._route.project(
-            np.array([[ego.x, ego.y]]), self._progress - 3.0, self._progress + 6.0 + 2 * ego.speed * self.config.dt)
-        self._progress = float(s[0])
-        self._lateral = float(lateral[0])
-        self._lane_heading = float(heading[0])
+        self._progress, self._lateral, self._lane_heading = self._route.project_point(
+            ego.x, ego.y, self._progress - 1.0, self._progress + 2.0 + ego.speed * self.config.dt)
         self._delta_yaw = heading_error(ego.heading, self._lane_heading)
         self._vehicle_front = self._something_ahead()
 
     def _something_ahead(self) -> float:
-        others = np.concatenate([self._traffic.poses[:, :2], self._walkers.xy])
+        """1.0 when a car or walker is in the route's lane at most 15 m ahead (centre to centre)."""
+        others = self._traffic.poses[:, :2]
+        if self._walkers.count:
+            others = np.concatenate([others, self._walkers.xy])
         if len(others) == 0:
             return 0.0
-        near = others[np.hypot(others[:, 0] - self._ego.x, others[:, 1] - self._ego.y)
-                      < VEHICLE_FRONT_DISTANCE + 5.0]
+        reach = VEHICLE_FRONT_DISTANCE + 2.0
+        near = others[np.abs(others[:, 0] - self._ego.x) + np.abs(others[:, 1] - self._ego.y) < 1.5 * reach]
         if len(near) == 0:
             return 0.0
-        s, lateral, _ = self._route.project(near, self._progress, self._progress + VEHICLE_FRONT_DISTANCE + 2.0)
+        s, lateral, _ = self._route.project(near, self._progress, self._progress + reach)
         ahead = (s - self._progress > 0.0) & (s - self._progress <= VEHICLE_FRONT_DISTANCE)
         in_lane = np.abs(lateral) < self._network.lane_width / 2
         return 1.0 if np.any(ahead & in_lane) else 0.0
 
     def _make_scene(self) -> Scene:
-        c = self.config
-        waypoints = self._route.waypoints(self._progress, c.max_waypt, c.waypoint_spacing)
         state = np.array([self._lateral, -self._delta_yaw, self._ego.speed, self._vehicle_front])
-        return Scene(c, self._world, self._raster, (self._ego.x, self._ego.y, self._ego.heading),
-                     list(self._history), self._walkers.xy, waypoints, state,
-                     self._building_corners, self._building_heights)
+        return Scene(self.config, self._world, self._raster,
+                     (self._ego.x, self._ego.y, self._ego.heading), self._history,
+                     self._walkers.xy, self._route, self._progress, state, self._walls)
 
     def _observe(self) -> dict[str, np.ndarray]:
         self._last_scene = scene = self._make_scene()

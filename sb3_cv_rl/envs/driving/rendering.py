@@ -183,6 +183,8 @@ class Dashcam:
             (np.array(SKY_TOP) * (1 - t) + np.array(SKY_HORIZON) * t).astype(np.uint8),
             (height, width, 3)).copy()
         h = mount_height
+        self._column_slopes = (np.arange(width) + 0.5 - self.cx) / self.focal
+        self._rows = np.arange(height, dtype=np.float64)
         self._ground_from_pixel = np.array([[h, 0.0, h * (0.5 - self.cx)],
                                             [0.0, 0.0, self.focal * h],
                                             [0.0, 1.0, 0.5 - self.cy]])
@@ -192,26 +194,76 @@ class Dashcam:
         fx, fy = math.cos(heading), math.sin(heading)
         return x + fx * self.mount_forward, y + fy * self.mount_forward, fx, fy, fy, -fx
 
-    def render(self, raster: MapRaster, ego: tuple[float, float, float], corners: np.ndarray,
-               heights: np.ndarray, colours: list[tuple[int, int, int]]) -> np.ndarray:
+    def render(self, raster: MapRaster, ego: tuple[float, float, float], walls: "Walls",
+               corners: np.ndarray, heights: np.ndarray, colours: list[tuple[int, int, int]]
+               ) -> np.ndarray:
         """The camera image (H, W, 3) uint8.
 
-        :param corners: (K, 4, 2) footprints of the things with height (cars, walkers, buildings).
+        :param walls: the buildings' walls.
+        :param corners: (K, 4, 2) footprints of the moving things with height (cars, walkers).
         :param heights: (K,) their heights [m]; ``colours``: their RGB colours.
         """
-        cx, cy, fx, fy, rx, ry = self.pose(*ego)
+        cx, cy, fx, fy, rx, ry = pose = self.pose(*ego)
         world_from_ground = np.array([[rx, fx, cx], [ry, fy, cy], [0.0, 0.0, 1.0]])
         matrix = raster.raster_from_world() @ world_from_ground @ self._ground_from_pixel
         image = cv2.warpPerspective(raster.ground, matrix, (self.width, self.height),
                                     flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                                     borderMode=cv2.BORDER_CONSTANT, borderValue=GROUND_GRASS)
         image[: self.sky_rows] = self.sky[: self.sky_rows]
+        wall_depth, wall_mask = self._draw_walls(image, pose, walls)
         if len(corners):
-            self._draw_boxes(image, (cx, cy, fx, fy, rx, ry), corners, heights, colours)
+            self._draw_boxes(image, pose, corners, heights, colours, wall_depth, wall_mask)
         return image
 
+    def _draw_walls(self, image: np.ndarray, pose: tuple[float, ...], walls: "Walls"
+                    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Cast one ray per image column against the walls facing the camera and fill each
+        column's wall span; returns the wall depth of each column (inf: none) and the wall mask."""
+        cx, cy, fx, fy, rx, ry = pose
+        ends = walls.ends - (cx, cy)  # (S, 2, 2)
+        depth = ends[..., 0] * fx + ends[..., 1] * fy
+        side = ends[..., 0] * rx + ends[..., 1] * ry
+        mid_x, mid_y = walls.mid[:, 0] - cx, walls.mid[:, 1] - cy
+        keep = (walls.normal[:, 0] * mid_x + walls.normal[:, 1] * mid_y < 0)  # facing the camera
+        keep &= (depth.max(axis=1) > self.near) & (depth.min(axis=1) < self.far)
+        slope = self.width / 2 / self.focal
+        keep &= ~((side[:, 0] > slope * depth[:, 0]) & (side[:, 1] > slope * depth[:, 1]))
+        keep &= ~((side[:, 0] < -slope * depth[:, 0]) & (side[:, 1] < -slope * depth[:, 1]))
+        index = np.flatnonzero(keep)
+        if len(index) == 0:
+            return np.full(self.width, np.inf), None
+        z0, z1 = depth[index, 0], depth[index, 1]
+        x0, x1 = side[index, 0], side[index, 1]
+        a = self._column_slopes[:, None]
+        dz, dx = z1 - z0, x1 - x0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (a * z0 - x0) / (dx - a * dz)
+        z = z0 + t * dz
+        z[~((t >= 0.0) & (t <= 1.0) & (z > self.near))] = np.inf
+        nearest = z.argmin(axis=1)
+        columns = np.arange(self.width)
+        wall_depth = z[columns, nearest]
+        hit = np.isfinite(wall_depth)
+        if not hit.any():
+            return wall_depth, None
+        which = index[nearest]
+        f, h0 = self.focal, self.mount_height
+        safe = np.where(hit, wall_depth, 1.0)
+        top = self.cy - 0.5 + f * (h0 - walls.height[which]) / safe
+        bottom = self.cy - 0.5 + f * h0 / safe
+        rows = self._rows[:, None]
+        mask = (rows >= top) & (rows <= bottom) & hit
+        colour = walls.colour[which]
+        corner = np.zeros(self.width, bool)
+        corner[1:] = which[1:] != which[:-1]  # darken the columns where one wall meets another
+        colour = np.where(corner[:, None], colour * 0.7, colour).astype(np.uint8)
+        image[mask] = np.broadcast_to(colour, image.shape)[mask]
+        self._wall_colour = colour
+        return wall_depth, mask
+
     def _draw_boxes(self, image: np.ndarray, pose: tuple[float, ...], corners: np.ndarray,
-                    heights: np.ndarray, colours: list[tuple[int, int, int]]) -> None:
+                    heights: np.ndarray, colours: list[tuple[int, int, int]],
+                    wall_depth: np.ndarray, wall_mask: np.ndarray | None) -> None:
         cx, cy, fx, fy, rx, ry = pose
         dx, dy = corners[..., 0] - cx, corners[..., 1] - cy
         depth = dx * fx + dy * fy
@@ -241,7 +293,14 @@ class Dashcam:
         behind = (depth[order] <= self.near) & (np.roll(depth[order], -1, axis=1) <= self.near)
         facing &= ~behind
         shade = 0.55 + 0.45 * np.abs(nx * rx + ny * ry) / np.maximum(np.hypot(nx, ny), 1e-9)
+        span = np.clip(np.stack([np.floor(u.min(axis=1)), np.ceil(u.max(axis=1))], axis=1),
+                       0, self.width - 1).astype(np.int64)
+        nearest = z.min(axis=1)
         for row, k in enumerate(order.tolist()):
+            c0, c1 = span[row]
+            in_front = wall_depth[c0:c1 + 1] < nearest[row]
+            if in_front.all():
+                continue  # hidden behind a building
             colour = colours[k]
             for i in np.flatnonzero(facing[row]).tolist():
                 j = (i + 1) % 4
@@ -251,6 +310,43 @@ class Dashcam:
             if heights[k] < h0:
                 cv2.fillPoly(image, [top[row]], tuple(min(255, int(c * 1.15) + 10) for c in colour),
                              cv2.LINE_8, SHIFT)
+            if in_front.any() and wall_mask is not None:  # partly hidden: put the walls back
+                self._wall_layer_fix(image, wall_mask, wall_depth, nearest[row], c0, c1)
+
+    def _wall_layer_fix(self, image: np.ndarray, wall_mask: np.ndarray, wall_depth: np.ndarray,
+                        depth: float, c0: int, c1: int) -> None:
+        columns = np.zeros(self.width, bool)
+        columns[c0:c1 + 1] = wall_depth[c0:c1 + 1] < depth
+        mask = wall_mask & columns[None, :]
+        image[mask] = np.broadcast_to(self._wall_colour, image.shape)[mask]
+
+
+class Walls:
+    """The buildings' walls as segments with outward normals, heights and colours.
+
+    :param network: the town; its buildings are boxes with counter-clockwise corners.
+    """
+
+    def __init__(self, network: RoadNetwork) -> None:
+        boxes = np.array(network.buildings).reshape(-1, 4, 2)
+        self.ends = np.stack([boxes, np.roll(boxes, -1, axis=1)], axis=2).reshape(-1, 2, 2)
+        edge = self.ends[:, 1] - self.ends[:, 0]
+        area = np.sum(boxes[..., 0] * np.roll(boxes[..., 1], -1, axis=1)
+                      - np.roll(boxes[..., 0], -1, axis=1) * boxes[..., 1], axis=1)
+        sign = np.repeat(np.where(area > 0, 1.0, -1.0), 4)
+        length = np.maximum(np.hypot(edge[:, 0], edge[:, 1]), 1e-9)
+        self.normal = np.stack([sign * edge[:, 1], -sign * edge[:, 0]], axis=1) / length[:, None]
+        self.mid = self.ends.mean(axis=1)
+        self.height = np.repeat(network.building_heights(), 4)
+        shade = 0.62 + 0.38 * np.abs(self.normal[:, 1])  # north and south faces lighter
+        self.colour = np.array(BUILDING_COLOUR)[None, :] * shade[:, None]
+
+
+def walls_of(network: RoadNetwork) -> Walls:
+    """The network's :class:`Walls`, made once and kept on the network."""
+    if "_walls" not in network.__dict__:
+        network.__dict__["_walls"] = Walls(network)
+    return network.__dict__["_walls"]
 
 
 def panel(views: list[np.ndarray], size: int) -> np.ndarray:

@@ -306,14 +306,14 @@ class RoadNetwork:
     # ------------------------------------------------------------------ queries
     def poses(self, lanes: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """x, y and heading of points ``s`` metres along lanes ``lanes`` (arrays of equal length)."""
-        lanes = np.asarray(lanes, dtype=np.int64)
-        s = np.clip(s, 0.0, self.lane_lengths[lanes])
+        s = np.minimum(np.maximum(s, 0.0), self.lane_lengths[lanes])
         g = self.lane_offsets[lanes] + s
         i = np.searchsorted(self.flat_s, g, side="right") - 1
-        i = np.clip(i, self.lane_first_point[lanes], self.lane_last_point[lanes] - 1)
-        s0, s1 = self.flat_s[i], self.flat_s[i + 1]
-        t = np.clip((g - s0) / np.maximum(s1 - s0, 1e-12), 0.0, 1.0)
-        p = self.flat_points[i] + t[:, None] * (self.flat_points[i + 1] - self.flat_points[i])
+        i = np.minimum(np.maximum(i, self.lane_first_point[lanes]), self.lane_last_point[lanes] - 1)
+        s0 = self.flat_s[i]
+        t = (g - s0) / np.maximum(self.flat_s[i + 1] - s0, 1e-12)
+        p0 = self.flat_points[i]
+        p = p0 + t[:, None] * (self.flat_points[i + 1] - p0)
         h0 = self.flat_headings[i]
         heading = h0 + t * wrap_angle(self.flat_headings[i + 1] - h0)
         return p[:, 0], p[:, 1], heading

@@ -4,6 +4,9 @@ intersections drawn from the episode's seed, waypoints ahead, and exact lane-rel
 
 from __future__ import annotations
 
+import bisect
+import math
+
 import numpy as np
 
 from sb3_cv_rl.envs.driving.road import RoadNetwork, wrap_angle
@@ -46,6 +49,11 @@ class Route:
         self.position_of_point = np.concatenate(position).astype(np.int64)  # index in ``lanes``
         steps = np.hypot(*np.diff(self.points, axis=0).T)
         self.s = np.concatenate([[0.0], np.cumsum(steps)])
+        # per segment, for fast projections of one point
+        self._s_list = self.s.tolist()
+        self._ax, self._ay = self.points[:-1, 0].copy(), self.points[:-1, 1].copy()
+        self._ex, self._ey = np.diff(self.points[:, 0]), np.diff(self.points[:, 1])
+        self._inv_len2 = 1.0 / np.maximum(self._ex**2 + self._ey**2, 1e-12)
 
     @classmethod
     def plan(cls, network: RoadNetwork, lane: int, s: float, length: float,
@@ -88,6 +96,24 @@ class Route:
         offset = points - closest[k, best]
         lateral = offset[:, 0] * np.sin(heading) - offset[:, 1] * np.cos(heading)
         s = self.s[seg] + tb * (self.s[seg + 1] - self.s[seg])
+        return s, lateral, heading
+
+    def project_point(self, x: float, y: float, s_from: float, s_to: float
+                      ) -> tuple[float, float, float]:
+        """:meth:`project` for one point: (progress, lateral distance, route heading)."""
+        i0 = max(bisect.bisect_right(self._s_list, s_from) - 1, 0)
+        i1 = min(max(bisect.bisect_left(self._s_list, s_to) + 1, i0 + 1), len(self._s_list) - 1)
+        rx, ry = x - self._ax[i0:i1], y - self._ay[i0:i1]
+        ex, ey = self._ex[i0:i1], self._ey[i0:i1]
+        t = np.minimum(np.maximum((rx * ex + ry * ey) * self._inv_len2[i0:i1], 0.0), 1.0)
+        dx, dy = rx - t * ex, ry - t * ey
+        best = int(np.argmin(dx * dx + dy * dy))
+        seg, tb = i0 + best, float(t[best])
+        h0 = float(self.headings[seg])
+        heading = h0 + tb * float(wrap_angle(float(self.headings[seg + 1]) - h0))
+        ox, oy = float(dx[best]), float(dy[best])
+        lateral = ox * math.sin(heading) - oy * math.cos(heading)
+        s = self._s_list[seg] + tb * (self._s_list[seg + 1] - self._s_list[seg])
         return s, lateral, heading
 
     def waypoints(self, s: float, count: int, spacing: float) -> np.ndarray:

@@ -20,14 +20,15 @@ from sb3_cv_rl.envs.driving.rendering import (
     BIRDEYE_ROUTE,
     BIRDEYE_VEHICLE,
     BIRDEYE_WALKER,
-    BUILDING_COLOUR,
     SHIFT,
     VEHICLE_COLOURS,
     WALKER_COLOUR,
     Dashcam,
     EgoWindow,
     MapRaster,
+    Walls,
 )
+from sb3_cv_rl.envs.driving.route import Route
 from sb3_cv_rl.envs.driving.world import CAR_LENGTH, CAR_WIDTH, WALKER_RADIUS, World, box_corners
 
 VEHICLE_HEIGHT = 1.5  # [m]
@@ -39,24 +40,30 @@ class Scene:
 
     :param vehicle_history: (N, 4, 2) outlines of the traffic cars, oldest first, newest last.
     :param walker_xy: (W, 2) walker positions.
-    :param waypoints: (max_waypt, 3) route waypoints ahead (x, y, heading).
+    :param route: the ego's route; ``progress``: how far along it the ego is [m].
     :param state: (4,) lateral distance, -delta_yaw, speed, vehicle_front (unclipped).
     """
 
     def __init__(self, config: DrivingConfig, world: World, raster: MapRaster,
                  ego: tuple[float, float, float], vehicle_history: list[np.ndarray],
-                 walker_xy: np.ndarray, waypoints: np.ndarray, state: np.ndarray,
-                 building_corners: np.ndarray, building_heights: np.ndarray) -> None:
+                 walker_xy: np.ndarray, route: Route, progress: float, state: np.ndarray,
+                 walls: Walls) -> None:
         self.config = config
         self.world = world
         self.raster = raster
         self.ego = ego
         self.vehicle_history = vehicle_history
         self.walker_xy = walker_xy
-        self.waypoints = waypoints
+        self.route = route
+        self.progress = progress
         self.state = state
-        self.building_corners = building_corners
-        self.building_heights = building_heights
+        self.walls = walls
+
+    @cached_property
+    def waypoints(self) -> np.ndarray:
+        """(max_waypt, 3) route waypoints ahead (x, y, heading)."""
+        c = self.config
+        return self.route.waypoints(self.progress, c.max_waypt, c.waypoint_spacing)
 
     @property
     def vehicle_corners(self) -> np.ndarray:
@@ -126,15 +133,19 @@ class CameraSensor(ImageSensor):
     def __init__(self, config: DrivingConfig) -> None:
         super().__init__(config)
         self.dashcam = Dashcam(config.obs_size, config.obs_size, config.camera_fov)
+        n = config.number_of_vehicles
+        self._vehicle_heights = np.full(n, VEHICLE_HEIGHT)
+        self._colours = [VEHICLE_COLOURS[i % len(VEHICLE_COLOURS)] for i in range(n)]
 
     def observe(self, scene: Scene) -> np.ndarray:
         n_v, n_w = len(scene.vehicle_corners), len(scene.walker_xy)
-        corners = np.concatenate([scene.vehicle_corners, scene.walker_corners, scene.building_corners])
-        heights = np.concatenate([np.full(n_v, VEHICLE_HEIGHT), np.full(n_w, WALKER_HEIGHT),
-                                  scene.building_heights])
-        colours = ([VEHICLE_COLOURS[i % len(VEHICLE_COLOURS)] for i in range(n_v)]
-                   + [WALKER_COLOUR] * n_w + [BUILDING_COLOUR] * len(scene.building_heights))
-        return self.dashcam.render(scene.raster, scene.ego, corners, heights, colours)
+        if n_w:
+            corners = np.concatenate([scene.vehicle_corners, scene.walker_corners])
+            heights = np.concatenate([self._vehicle_heights[:n_v], np.full(n_w, WALKER_HEIGHT)])
+        else:
+            corners, heights = scene.vehicle_corners, self._vehicle_heights[:n_v]
+        return self.dashcam.render(scene.raster, scene.ego, scene.walls, corners, heights,
+                                   self._colours[:n_v] + [WALKER_COLOUR] * n_w)
 
 
 class LidarSensor(ImageSensor):

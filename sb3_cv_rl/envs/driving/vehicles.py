@@ -80,6 +80,7 @@ class Traffic:
         self.desired_speed = np.zeros(count)
         self.next_lane = np.zeros(count, dtype=np.int64)  # the connector chosen at the lane's end
         self.reserved = np.full(count, -1, dtype=np.int64)  # connector held, -1 none
+        self._lengths = np.full(count, CAR_LENGTH)
         self.poses = np.zeros((count, 3))
 
     # ------------------------------------------------------------------ episodes
@@ -125,55 +126,58 @@ class Traffic:
         if self.count == 0:
             return self.poses
         net = self.network
-        ob_lane = np.concatenate([self.lane, obstacles[0]])
-        ob_s = np.concatenate([self.s, obstacles[1]])
-        ob_v = np.concatenate([self.speed, obstacles[2]])
-        ob_len = np.concatenate([np.full(self.count, CAR_LENGTH), obstacles[3]])
-        length = net.lane_lengths[self.lane]
-        remaining = length - self.s
-        # distance from each car's centre to each obstacle's centre along the car's path
-        same = ob_lane[None, :] == self.lane[:, None]
-        ahead = np.where(same, ob_s[None, :] - self.s[:, None], np.inf)
-        ahead[~same | (ahead <= 0)] = np.inf
-        np.fill_diagonal(ahead[:, : self.count], np.inf)
-        on_next = net.successor_matrix[self.lane[:, None], ob_lane[None, :]]
-        ahead = np.minimum(ahead, np.where(on_next, remaining[:, None] + ob_s[None, :], np.inf))
+        lane, s, speed = self.lane, self.s, self.speed
+        ob_lane = np.concatenate((lane, obstacles[0]))
+        ob_s = np.concatenate((s, obstacles[1]))
+        remaining = net.lane_lengths[lane] - s
+        # distance from each car's centre to each obstacle's centre along the car's path: on the
+        # same lane ahead, on a lane right after this one, or on the lane after the next connector
+        same = ob_lane == lane[:, None]
+        along = ob_s - s[:, None]
+        ahead = np.where(same & (along > 0.0), along, np.inf)
+        beyond = remaining[:, None] + ob_s
         after_next = net.connector_exit[self.next_lane]
-        on_after = (ob_lane[None, :] == after_next[:, None]) & (after_next[:, None] >= 0)
-        through = remaining + net.lane_lengths[self.next_lane]
-        ahead = np.minimum(ahead, np.where(on_after, through[:, None] + ob_s[None, :], np.inf))
-        leader = np.argmin(ahead, axis=1)
-        distance = ahead[np.arange(self.count), leader]
+        through = np.where(ob_lane == after_next[:, None],
+                           beyond + net.lane_lengths[self.next_lane][:, None], np.inf)
+        np.minimum(ahead, np.where(net.successor_matrix[lane[:, None], ob_lane], beyond, through),
+                   out=ahead)
+        leader = ahead.argmin(axis=1)
+        rows = np.arange(self.count)
+        distance = ahead[rows, leader]
+        ob_len = np.concatenate((self._lengths, obstacles[3]))
         gap = distance - 0.5 * (CAR_LENGTH + ob_len[leader])
-        leader_speed = np.where(np.isfinite(distance), ob_v[leader], 0.0)
+        leader_speed = np.concatenate((speed, obstacles[2]))[leader]
 
         # right of way: the first car of a lane near its end asks for its connector
         self._release()
-        held = set(self.reserved[self.reserved >= 0].tolist()) | held_by_others
-        on_road = ~net.is_connector[self.lane]
-        first_in_lane = ~np.any(same[:, : self.count] & (ob_s[None, : self.count] > self.s[:, None]), axis=1)
-        commit = np.maximum(12.0, self.speed**2 / (2 * IDM_COMFORT_BRAKING) + 8.0)
-        asking = on_road & (self.reserved < 0) & (remaining < commit)
-        for i in np.flatnonzero(asking & first_in_lane).tolist():
-            wanted = int(self.next_lane[i])
-            if not (net.conflicts[wanted] & held):
-                self.reserved[i] = wanted
-                held.add(wanted)
-        waiting = on_road & (self.reserved < 0) & (remaining < LOOKAHEAD)
-        stop_gap = remaining - 0.5 * CAR_LENGTH - STOP_LINE
-        wait_here = waiting & (stop_gap < gap)
+        on_road = ~net.is_connector[lane]
+        commit = np.maximum(12.0, speed * speed * (0.5 / IDM_COMFORT_BRAKING) + 8.0)
+        unreserved = on_road & (self.reserved < 0)
+        asking = unreserved & (remaining < commit)
+        if asking.any():
+            held = set(self.reserved[self.reserved >= 0].tolist()) | held_by_others
+            first_in_lane = ~np.any(same[:, : self.count] & (along[:, : self.count] > 0.0), axis=1)
+            for i in np.flatnonzero(asking & first_in_lane).tolist():
+                wanted = int(self.next_lane[i])
+                if not (net.conflicts[wanted] & held):
+                    self.reserved[i] = wanted
+                    held.add(wanted)
+            unreserved = on_road & (self.reserved < 0)
+        stop_gap = remaining - (0.5 * CAR_LENGTH + STOP_LINE)
+        wait_here = unreserved & (stop_gap < gap)
         gap = np.where(wait_here, stop_gap, gap)
         leader_speed = np.where(wait_here, 0.0, leader_speed)
 
-        # slow down for curves ahead
-        desired = np.minimum(self.desired_speed, net.speed_limits[self.lane])
-        soon = remaining < 25.0
-        desired = np.where(soon, np.minimum(desired, net.speed_limits[self.next_lane]), desired)
-        acceleration = idm_acceleration(self.speed, desired, gap, leader_speed)
-        new_speed = np.maximum(self.speed + acceleration * dt, 0.0)
-        self.s = self.s + 0.5 * (self.speed + new_speed) * dt
+        # slow down for curves: this lane's comfortable speed, and the next's when near it
+        desired = np.minimum(self.desired_speed, net.speed_limits[lane])
+        desired = np.where(remaining < 25.0, np.minimum(desired, net.speed_limits[self.next_lane]),
+                           desired)
+        acceleration = idm_acceleration(speed, desired, gap, leader_speed)
+        new_speed = np.maximum(speed + acceleration * dt, 0.0)
+        self.s = s + (0.5 * dt) * (speed + new_speed)
         self.speed = new_speed
-        self._advance_lanes(rng)
+        if (self.s > net.lane_lengths[lane]).any():
+            self._advance_lanes(rng)
         self._update_poses()
         return self.poses
 
@@ -205,14 +209,17 @@ class Traffic:
 
 def idm_acceleration(speed: np.ndarray, desired: np.ndarray, gap: np.ndarray,
                      leader_speed: np.ndarray) -> np.ndarray:
-    """The Intelligent Driver Model's acceleration, limited to [-IDM_MAX_BRAKING, IDM_ACCELERATION]."""
+    """The Intelligent Driver Model's acceleration, limited to [-IDM_MAX_BRAKING, IDM_ACCELERATION].
+
+    An infinite ``gap`` means nothing ahead.
+    """
     wanted_gap = IDM_MIN_GAP + np.maximum(
-        0.0, speed * IDM_TIME_GAP
-        + speed * (speed - leader_speed) / (2 * math.sqrt(IDM_ACCELERATION * IDM_COMFORT_BRAKING)))
-    with np.errstate(divide="ignore"):
-        interaction = np.where(np.isfinite(gap), (wanted_gap / np.maximum(gap, 0.1)) ** 2, 0.0)
+        0.0, speed * (IDM_TIME_GAP + (speed - leader_speed)
+                      * (0.5 / math.sqrt(IDM_ACCELERATION * IDM_COMFORT_BRAKING))))
+    interaction = (wanted_gap / np.maximum(gap, 0.1)) ** 2  # 0 where the gap is infinite
     free = (speed / np.maximum(desired, 0.1)) ** 4
-    return np.clip(IDM_ACCELERATION * (1.0 - free - interaction), -IDM_MAX_BRAKING, IDM_ACCELERATION)
+    acceleration = IDM_ACCELERATION * (1.0 - free - interaction)
+    return np.minimum(np.maximum(acceleration, -IDM_MAX_BRAKING), IDM_ACCELERATION)
 
 
 class Walkers:
@@ -269,14 +276,15 @@ class Walkers:
                 np.full(n, 1.0))
 
     def step(self, dt: float, rng: np.random.Generator, car_lanes: np.ndarray,
-             car_s: np.ndarray) -> np.ndarray:
+             car_s: np.ndarray, ego_lane: int, ego_s: float) -> np.ndarray:
         """Walk for ``dt`` seconds; returns the new positions (W, 2).
 
-        :param car_lanes: lanes of every car (the ego included); ``car_s``: their progress.
+        :param car_lanes: lanes of the traffic cars; ``car_s``: their progress along them.
+        :param ego_lane: the ego's lane; ``ego_s``: its progress along it.
         """
         if self.count == 0:
             return self.xy
-        net = self.network
+        car_lanes, car_s = np.append(car_lanes, ego_lane), np.append(car_s, ego_s)
         waiting = self.wait > 0
         self.wait = np.maximum(self.wait - dt, 0.0)
         ready = waiting & (self.wait == 0)
@@ -291,7 +299,6 @@ class Walkers:
             self.t = np.clip(self.t, 0.0, 1.0)
             self.direction = np.where(done, -self.direction, self.direction)
             self.wait = np.where(done, rng.uniform(2.0, 8.0, size=self.count), self.wait)
-        del net
         self._update_xy()
         return self.xy
 

@@ -30,18 +30,20 @@ CAR_LENGTH, CAR_WIDTH = 4.5, 2.0  # [m]
 WALKER_RADIUS = 0.35  # [m]
 KERB_RADIUS = 0.0  # [m] kerbs are lines: the LIDAR backends then agree exactly
 CELL_SIZE = 10.0  # [m] of the grid that culls scenery segments around the LIDAR
+SYNC_RADIUS = 25.0  # [m] (Manhattan) cars and walkers this close to the ego are moved in the space
 
 
 def box_corners(x: np.ndarray, y: np.ndarray, heading: np.ndarray, length: float,
                 width: float) -> np.ndarray:
     """(N, 4, 2) corners of boxes centred at (x, y) facing ``heading``: front-left, front-right,
     rear-right, rear-left."""
-    c, s = np.cos(heading), np.sin(heading)
-    local = np.array([[length / 2, width / 2], [length / 2, -width / 2],
-                      [-length / 2, -width / 2], [-length / 2, width / 2]])
-    px = x[:, None] + local[None, :, 0] * c[:, None] - local[None, :, 1] * s[:, None]
-    py = y[:, None] + local[None, :, 0] * s[:, None] + local[None, :, 1] * c[:, None]
-    return np.stack([px, py], axis=2)
+    c, s = np.cos(heading)[:, None], np.sin(heading)[:, None]
+    lx = np.array([length / 2, length / 2, -length / 2, -length / 2])
+    ly = np.array([width / 2, -width / 2, -width / 2, width / 2])
+    out = np.empty((len(x), 4, 2))
+    out[..., 0] = x[:, None] + lx * c - ly * s
+    out[..., 1] = y[:, None] + lx * s + ly * c
+    return out
 
 
 class World:
@@ -50,10 +52,14 @@ class World:
     :param network: the town.
     :param n_vehicles: traffic cars (their bodies are made once and reused every episode).
     :param n_walkers: walkers.
+    :param sync_radius: [m] cars and walkers this close to the ego (Manhattan distance) are moved
+        in the space each step; the ego can touch nothing farther within a step.
     """
 
-    def __init__(self, network: RoadNetwork, n_vehicles: int, n_walkers: int) -> None:
+    def __init__(self, network: RoadNetwork, n_vehicles: int, n_walkers: int,
+                 sync_radius: float = SYNC_RADIUS) -> None:
         self.network = network
+        self.sync_radius = sync_radius
         self.space = pymunk.Space()
         self.space.gravity = (0.0, 0.0)
         self.segments, kinds = network.static_segments()
@@ -120,29 +126,45 @@ class World:
              vehicle_to: np.ndarray, walker_from: np.ndarray, walker_to: np.ndarray) -> str | None:
         """Advance ``dt`` seconds in ``substeps`` pymunk steps; returns what the ego hit, if anything.
 
+        Only the cars and walkers within ``sync_radius`` of the ego, the only ones it could
+        touch during the step, are moved in the space: each is put at its pose and given the
+        velocity that brings it to its next pose in ``dt``. The others wait where they were.
+
         :param ego: the :class:`~sb3_cv_rl.envs.driving.vehicles.EgoVehicle`, integrated here.
         :param vehicle_from: (N, 3) traffic poses now; ``vehicle_to``: after ``dt``.
         :param walker_from: (W, 2) walker positions now; ``walker_to``: after ``dt``.
         """
         self.collision = None
-        if len(self.vehicle_bodies):
-            velocity = (vehicle_to[:, :2] - vehicle_from[:, :2]) / dt
-            spin = ((vehicle_to[:, 2] - vehicle_from[:, 2] + math.pi) % (2 * math.pi) - math.pi) / dt
-            for body, (vx, vy), w in zip(self.vehicle_bodies, velocity.tolist(), spin.tolist()):
-                body.velocity = (vx, vy)
-                body.angular_velocity = w
-        if len(self.walker_bodies):
-            for body, (vx, vy) in zip(self.walker_bodies, ((walker_to - walker_from) / dt).tolist()):
-                body.velocity = (vx, vy)
+        ex, ey = ego.x, ego.y
+        if len(vehicle_from):
+            near = np.flatnonzero(np.abs(vehicle_from[:, 0] - ex) + np.abs(vehicle_from[:, 1] - ey)
+                                  < self.sync_radius)
+            for i in near.tolist():
+                (x, y, h), (x1, y1, h1) = vehicle_from[i].tolist(), vehicle_to[i].tolist()
+                body = self.vehicle_bodies[i]
+                body.position = (x, y)
+                body.angle = h
+                body.velocity = ((x1 - x) / dt, (y1 - y) / dt)
+                body.angular_velocity = ((h1 - h + math.pi) % (2 * math.pi) - math.pi) / dt
+        if len(walker_from):
+            near = np.flatnonzero(np.abs(walker_from[:, 0] - ex) + np.abs(walker_from[:, 1] - ey)
+                                  < self.sync_radius)
+            for i in near.tolist():
+                (x, y), (x1, y1) = walker_from[i].tolist(), walker_to[i].tolist()
+                body = self.walker_bodies[i]
+                body.position = (x, y)
+                body.velocity = ((x1 - x) / dt, (y1 - y) / dt)
         h = dt / substeps
         body = self.ego_body
+        angle = body.angle
         for _ in range(substeps):
-            vx, vy, w = ego.velocity(body.angle, h)
+            vx, vy, w = ego.velocity(angle, h)
             body.velocity = (vx, vy)
             body.angular_velocity = w
             self.space.step(h)
+            angle = body.angle
         x, y = body.position
-        ego.x, ego.y, ego.heading = x, y, (body.angle + math.pi) % (2 * math.pi) - math.pi
+        ego.x, ego.y, ego.heading = x, y, (angle + math.pi) % (2 * math.pi) - math.pi
         return self.collision
 
     # ------------------------------------------------------------------ LIDAR
