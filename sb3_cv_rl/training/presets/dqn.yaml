@@ -20,10 +20,13 @@ default:
   exploration_final_eps: 0.05
 
 CartPole-v1:
+  # rl-zoo3's preset with two changes that keep the last policy from collapsing (measured
+  # in benchmarks/cartpole.py): the learning rate falls linearly from 1e-3 to 0, and
+  # batches are twice as large.
   n_timesteps: 50000
   policy: MlpPolicy
-  learning_rate: 0.0023
-  batch_size: 64
+  learning_rate: "linear:0.001"
+  batch_size: 128
   buffer_size: 100000
   learning_starts: 1000
   gamma: 0.99

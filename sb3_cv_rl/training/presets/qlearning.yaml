@@ -7,7 +7,7 @@ default:
   # Tuned on Gymnasium's slippery FrozenLake-v1: per-pair step size 1/n^0.6 averages the
   # random transitions, and a long linear ε schedule visits every pair often enough for
   # the greedy policy to match value iteration's (benchmarks/tabular.py measures it).
-  n_timesteps: 150000
+  n_timesteps: 120000
   eval_episodes: 1000
   learning_rate: 1.0
   learning_rate_decay: 0.6
