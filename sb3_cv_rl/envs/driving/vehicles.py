@@ -43,7 +43,7 @@ class EgoVehicle:
     heading: float = 0.0
     speed: float = 0.0
     acceleration: float = 0.0  # [m/s^2] the command being applied
-    steer: float = 0.0  # [-1, 1] the command being applied
+    steer: float = 0.0  # [-1, 1] the command being applied, positive to the right
     wheelbase: float = 2.8
     max_speed: float = 30.0
     max_steer_angle: float = 1.22
@@ -51,7 +51,8 @@ class EgoVehicle:
     def velocity(self, heading: float, dt: float) -> tuple[float, float, float]:
         """Advance the speed by ``dt`` and return the (vx, vy, yaw rate) to hold for that time."""
         self.speed = min(max(self.speed + self.acceleration * dt, 0.0), self.max_speed)
-        slip = math.atan(0.5 * math.tan(self.steer * self.max_steer_angle))
+        # CARLA's convention: a positive steering command turns right (clockwise)
+        slip = math.atan(0.5 * math.tan(-self.steer * self.max_steer_angle))
         direction = heading + slip
         yaw_rate = self.speed * math.sin(slip) / (0.5 * self.wheelbase)
         return self.speed * math.cos(direction), self.speed * math.sin(direction), yaw_rate

@@ -1,0 +1,234 @@
+"""The driving world as a Gymnasium env: checkers, spaces, determinism, config, rendering."""
+
+from __future__ import annotations
+
+import re
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from gymnasium.utils.passive_env_checker import env_render_passive_checker
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import sb3_cv_rl  # noqa: F401  (registers the envs)
+from sb3_cv_rl.envs.driving import BOOK_PARAMS, CARLA_ONLY_KEYS, INFO_KEYS, DrivingConfig, DrivingEnv
+from sb3_cv_rl.envs.driving.config import SENSOR_NAMES
+
+
+def checked(env: gym.Env, render: bool = False) -> list[str]:
+    """Warnings (other than deprecations) raised by both checkers.
+
+    Gymnasium's render check would also make a ``render_mode="human"`` env, which needs a
+    display; the rgb_array mode is checked with its passive render checker instead.
+    """
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        gym_check_env(env, skip_render_check=True)
+        sb3_check_env(env, warn=True)
+        if render:
+            env.reset(seed=0)
+            env_render_passive_checker(env)
+    return [str(w.message) for w in caught if not issubclass(w.category, DeprecationWarning)]
+
+
+@pytest.mark.parametrize("env_id", ["sb3_cv_rl/Driving-v0", "sb3_cv_rl/DrivingBook-v0"])
+def test_check_env_both_ids(env_id):
+    env = gym.make(env_id, render_mode="rgb_array")
+    assert checked(env.unwrapped, render=True) == []
+    env.close()
+
+
+@pytest.mark.parametrize("key", SENSOR_NAMES)
+def test_check_env_each_observation_alone(key):
+    env = DrivingEnv(observations=(key,), number_of_walkers=2)
+    assert list(env.observation_space.spaces) == [key]
+    assert checked(env) == []
+
+
+def test_continuous_actions_pass_the_checkers():
+    env = DrivingEnv(discrete=False, observations=("state", "lidar_scan"))
+    assert env.action_space == gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+    assert checked(env) == []
+
+
+def test_spaces_of_the_default_and_the_book():
+    env = gym.make("sb3_cv_rl/Driving-v0")
+    space = env.observation_space
+    assert list(space.spaces) == ["camera", "lidar", "state"]
+    assert space["camera"].shape == space["lidar"].shape == (64, 64, 3)
+    assert space["camera"].dtype == np.uint8
+    np.testing.assert_array_equal(space["state"].low, [-2, -1, -5, 0])
+    np.testing.assert_array_equal(space["state"].high, [2, 1, 30, 1])
+    assert env.action_space == gym.spaces.Discrete(9)
+    assert env.spec.max_episode_steps == 1000
+    book = gym.make("sb3_cv_rl/DrivingBook-v0")
+    assert book.observation_space["camera"].shape == (256, 256, 3)
+    assert book.unwrapped.config.discrete_steer == (-0.3, 0.0, 0.3)
+
+
+def test_action_decoding_follows_gym_carla():
+    env = DrivingEnv(discrete_acc=[-2, 0, 2], discrete_steer=[-0.3, -0.1, 0.1, 0.3])
+    assert env.action_space.n == 12
+    assert env._decode(0) == (-2.0, -0.3)
+    assert env._decode(7) == (0.0, 0.3)
+    assert env._decode(9) == (2.0, -0.1)
+    continuous = DrivingEnv(discrete=False, continuous_accel_range=[-3, 3], continuous_steer_range=[-0.3, 0.3])
+    assert continuous._decode(np.array([1.0, -1.0])) == pytest.approx((3.0, -0.3))
+    assert continuous._decode(np.array([0.0, 0.5])) == pytest.approx((0.0, 0.15))
+
+
+@pytest.mark.parametrize("town", ["grid", "random"])
+def test_seeded_runs_repeat_exactly(town):
+    def run() -> tuple[list[dict], list[float]]:
+        env = DrivingEnv(town=town, observations=SENSOR_NAMES, number_of_walkers=3, obs_size=36)
+        obs, _ = env.reset(seed=123)
+        env.action_space.seed(7)
+        observations, rewards = [obs], []
+        for _ in range(200):
+            obs, reward, terminated, truncated, _ = env.step(env.action_space.sample())
+            observations.append(obs)
+            rewards.append(reward)
+            if terminated or truncated:
+                obs, _ = env.reset()
+                observations.append(obs)
+        return observations, rewards
+
+    (obs_a, rew_a), (obs_b, rew_b) = run(), run()
+    assert rew_a == rew_b
+    assert len(obs_a) == len(obs_b)
+    for a, b in zip(obs_a, obs_b):
+        for key in a:
+            np.testing.assert_array_equal(a[key], b[key])
+
+
+def test_different_seeds_give_different_episodes():
+    env = DrivingEnv(observations=("state", "lidar_scan"))
+    a, _ = env.reset(seed=1)
+    b, _ = env.reset(seed=2)
+    assert not np.array_equal(a["lidar_scan"], b["lidar_scan"])
+
+
+def test_documented_info_keys_are_the_returned_ones():
+    doc = DrivingEnv.__doc__
+    section = doc.split("## Information")[1].split("## Arguments")[0]
+    documented = set(re.findall(r"``(\w+)`` \(", section))
+    env = DrivingEnv(observations=("state",))
+    _, reset_info = env.reset(seed=0)
+    _, _, _, _, info = env.step(4)
+    assert documented == set(info) == set(INFO_KEYS)
+    assert set(reset_info) == set(INFO_KEYS) - {"rewards"}
+    assert set(info["rewards"]) == {"r_collision", "lspeed_lon", "r_fast", "r_out", "r_steer", "r_lat"}
+    assert info["collision"] is False
+    assert 0.0 <= info["route_completion"] <= 1.0
+
+
+def test_reward_is_gym_carlas_sum_of_its_terms():
+    env = DrivingEnv(observations=("state",), number_of_vehicles=0)
+    env.reset(seed=0)
+    for action in [8, 8, 8, 6, 6, 7, 7, 2]:
+        _, reward, terminated, _, info = env.step(action)
+        r = info["rewards"]
+        expected = (200 * r["r_collision"] + r["lspeed_lon"] + 10 * r["r_fast"] + r["r_out"]
+                    + 5 * r["r_steer"] + 0.2 * r["r_lat"] - 0.1)
+        assert reward == pytest.approx(expected)
+        steer = env._decode(action)[1]
+        assert r["r_steer"] == pytest.approx(-steer**2)
+        assert r["r_lat"] == pytest.approx(-abs(steer) * r["lspeed_lon"] ** 2)
+        if terminated:
+            break
+
+
+def test_truncated_at_max_time_episode_not_terminated():
+    env = DrivingEnv(observations=("state",), number_of_vehicles=0, max_time_episode=5)
+    env.reset(seed=0)
+    flags = [env.step(1)[2:4] for _ in range(5)]  # brake: stand still in the lane
+    assert flags[:4] == [(False, False)] * 4
+    assert flags[4] == (False, True)
+
+
+def test_route_end_terminates_with_success():
+    env = DrivingEnv(observations=("state",), number_of_vehicles=0, task_mode="fixed", route_length=12.0)
+    env.reset(seed=0)
+    for _ in range(100):
+        _, _, terminated, truncated, info = env.step(7)  # accelerate straight
+        if terminated or truncated:
+            break
+    assert terminated and not truncated
+    assert info["is_success"] is True and info["collision"] is False
+    assert info["route_completion"] == 1.0 and info["distance"] >= 12.0
+
+
+# ---------------------------------------------------------------------- configuration
+def test_keyword_arguments_and_book_params_are_accepted():
+    env = gym.make("sb3_cv_rl/Driving-v0", number_of_vehicles=20)
+    assert env.unwrapped.config.number_of_vehicles == 20
+    with pytest.warns(UserWarning) as records:
+        book = gym.make("sb3_cv_rl/Driving-v0", params=BOOK_PARAMS)
+    carla = [str(r.message) for r in records if "CARLA-only" in str(r.message)]
+    assert len(carla) == 1
+    for key in CARLA_ONLY_KEYS:
+        assert key in carla[0]
+    config = book.unwrapped.config
+    assert config.obs_size == 256 and config.lidar_bin == 0.125 and config.display_size == 256
+    assert config.town == "grid"  # Town03
+    assert config.discrete_acc == (-1.0, 0.0, 1.0) and config.discrete_steer == (-0.3, 0.0, 0.3)
+    assert (config.number_of_vehicles, config.max_waypt, config.d_behind) == (10, 12, 12)
+    obs, _ = book.reset(seed=0)
+    assert obs["camera"].shape == (256, 256, 3)
+
+
+def test_book_env_makes_no_warnings():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        gym.make("sb3_cv_rl/DrivingBook-v0").reset(seed=0)
+
+
+def test_unknown_key_is_rejected_with_the_valid_ones():
+    with pytest.raises(ValueError, match=r"unknown driving setting\(s\) \['number_of_cars'\].*valid keys.*number_of_vehicles"):
+        DrivingEnv(number_of_cars=3)
+    with pytest.raises(ValueError, match="number_of_cars"):
+        DrivingEnv(params={**BOOK_PARAMS, "number_of_cars": 3})
+
+
+@pytest.mark.parametrize("key, value", [
+    ("number_of_vehicles", -1), ("obs_size", 10), ("town", "Town99"), ("observations", ("sonar",)),
+    ("discrete_steer", [2.0]), ("continuous_accel_range", [3, -3]), ("dt", 0.0),
+    ("task_mode", "roundabout"), ("lidar_backend", "gpu"), ("desired_speed", "fast"),
+])
+def test_bad_value_is_rejected_naming_the_key(key, value):
+    with pytest.raises(ValueError, match=rf"bad driving setting {key}="):
+        DrivingConfig.from_params(**{key: value})
+
+
+def test_obs_size_and_lidar_bin_must_agree():
+    assert DrivingConfig(obs_range=32, lidar_bin=0.25).obs_size == 128
+    assert DrivingConfig(obs_size=128).lidar_bin == 0.25
+    with pytest.raises(ValueError, match="obs_size \\* lidar_bin == obs_range"):
+        DrivingConfig(obs_size=64, lidar_bin=0.125)
+
+
+# ---------------------------------------------------------------------- rendering
+def test_rgb_array_panel_is_lazy_and_side_by_side():
+    env = DrivingEnv(render_mode="rgb_array", observations=("state",), display_size=100)
+    assert env._render_sensors is None
+    env.reset(seed=0)
+    assert env._render_sensors is None  # nothing drawn before the first render()
+    frame = env.render()
+    assert frame.shape == (100, 300, 3) and frame.dtype == np.uint8
+    assert frame[:, 100:200, 1].max() == 255  # the LIDAR tile shows drivable ground
+    assert frame[:10, 200:].mean() > frame[-10:, 200:].mean()  # dashcam: sky above the road
+
+
+def test_human_mode_without_display_is_a_clear_error(monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    env = DrivingEnv(render_mode="human", observations=("state",))
+    with pytest.raises(RuntimeError, match="needs a display"):
+        env.reset(seed=0)
+
+
+def test_bad_render_mode_is_rejected():
+    with pytest.raises(ValueError, match="render_mode"):
+        DrivingEnv(render_mode="ansi")

@@ -1,0 +1,244 @@
+"""The driving world's geometry and physics: LIDAR, lane errors, vehicle_front, collisions, traffic."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sb3_cv_rl.envs.driving import DrivingEnv
+from sb3_cv_rl.envs.driving.road import grid_town, loop_town, random_town, wrap_angle
+from sb3_cv_rl.envs.driving.route import Route, heading_error
+from sb3_cv_rl.envs.driving.world import CAR_LENGTH, CAR_WIDTH, box_corners, cast_rays
+
+
+def place_traffic_car(env: DrivingEnv, index: int, lane: int, s: float) -> None:
+    traffic = env._traffic
+    traffic.lane[index], traffic.s[index], traffic.speed[index] = lane, s, 0.0
+    traffic._update_poses()
+    env._history.append(traffic.corners())
+
+
+# ---------------------------------------------------------------------- LIDAR
+@pytest.mark.parametrize("distance", [3.0, 7.3, 24.9])
+def test_lidar_beam_against_a_wall_returns_its_distance(distance):
+    wall = np.array([[distance, -50.0, distance, 50.0]])  # a wall across the x axis
+    beams = cast_rays((0.0, 0.0), 0.0, 240, 50.0, wall)
+    assert beams[0] == pytest.approx(distance, abs=1e-9)  # beam 0 points along +x
+    angle = 2 * math.pi * 10 / 240
+    assert beams[10] == pytest.approx(distance / math.cos(angle), abs=1e-9)
+    assert beams[120] == 50.0  # pointing away: nothing hit
+
+
+def test_lidar_scan_sees_a_car_parked_ahead():
+    env = DrivingEnv(observations=("lidar_scan",), number_of_vehicles=1, task_mode="fixed")
+    env.reset(seed=0)
+    lane, lane_s, _ = env._route.lane_at(env._progress)
+    place_traffic_car(env, 0, lane, lane_s + 10.0)
+    beams = env._observe()["lidar_scan"]
+    assert beams[0] * 50.0 == pytest.approx(10.0 - CAR_LENGTH / 2, abs=1e-6)
+    # the kerb 1.75 m to the right of the lane centre (beam 180 of 240 points right)
+    assert beams[180] * 50.0 == pytest.approx(env._network.lane_width / 2, abs=1e-6)
+
+
+def test_numpy_and_pymunk_lidar_backends_agree():
+    scans = []
+    for backend in ("numpy", "pymunk"):
+        env = DrivingEnv(observations=("lidar_scan",), lidar_backend=backend, number_of_vehicles=15)
+        env.reset(seed=5)
+        run = []
+        for step in range(60):
+            obs, _, terminated, truncated, _ = env.step(7 if step % 10 else 4)
+            run.append(obs["lidar_scan"])
+            if terminated or truncated:
+                break
+        scans.append(np.array(run))
+    assert scans[0].shape == scans[1].shape
+    close = np.isclose(scans[0], scans[1], atol=1e-5)
+    assert close.mean() > 0.999  # grazing a corner exactly may differ in a beam or two
+    assert (scans[0] < 1.0).any()
+
+
+# ---------------------------------------------------------------------- lane errors
+def test_lateral_distance_and_delta_yaw_on_a_straight_lane():
+    env = DrivingEnv(observations=("state",), number_of_vehicles=0, task_mode="fixed")
+    env.reset(seed=0)
+    ego = env._ego
+    lane_heading = env._lane_heading
+    x0, y0 = ego.x, ego.y
+    right = np.array([math.sin(lane_heading), -math.cos(lane_heading)])
+    for offset, turn in [(0.8, 0.1), (-1.2, -0.3), (0.0, 0.0)]:
+        ego.x, ego.y = x0 + offset * right[0], y0 + offset * right[1]
+        ego.heading = lane_heading + turn  # turn > 0: pointing left of the lane
+        env._progress = 0.0
+        env._measure_lane()
+        assert env._lateral == pytest.approx(offset, abs=1e-9)  # positive to the right
+        assert env._delta_yaw == pytest.approx(-turn, abs=1e-9)  # positive pointing right
+        state = env._observe()["state"]
+        assert state[0] == pytest.approx(offset, abs=1e-6)
+        assert state[1] == pytest.approx(turn, abs=1e-6)  # the state holds -delta_yaw
+
+
+@pytest.mark.parametrize("turn_sign", [-1, 1])
+def test_lateral_distance_and_delta_yaw_on_a_curved_lane(turn_sign):
+    network = grid_town()
+    connector = next(lane for lane in network.lanes if lane.is_connector
+                     and np.sign(lane.turn) == turn_sign and math.isfinite(lane.radius))
+    before, after = connector.predecessors[0], connector.successors[0]
+    route = Route(network, [before, connector.index, after], 0.0, 50.0)
+    # the arc's centre, and a point part-way round it
+    start, h0 = connector.points[0], connector.headings[0]
+    centre = start + turn_sign * connector.radius * np.array([-math.sin(h0), math.cos(h0)])
+    swept = 0.4 * connector.turn
+    tangent = h0 + swept
+    radial = np.array([math.cos(tangent - turn_sign * math.pi / 2),
+                       math.sin(tangent - turn_sign * math.pi / 2)])
+    for offset in (-0.9, 0.0, 0.7):  # positive: to the right of the lane
+        # for a right turn the centre is on the right, so moving right is moving inwards
+        radius = connector.radius + turn_sign * offset
+        point = centre + radius * radial
+        s_hint = network.lanes[before].length + 0.4 * connector.length
+        s, lateral, heading = route.project_point(point[0], point[1], s_hint - 3, s_hint + 3)
+        assert lateral == pytest.approx(offset, abs=2e-3)
+        assert heading == pytest.approx(tangent, abs=2e-3)
+        assert s == pytest.approx(s_hint, abs=0.05 + abs(offset * 0.4 * connector.turn))
+        assert heading_error(tangent - 0.2, heading) == pytest.approx(0.2, abs=2e-3)
+
+
+# ---------------------------------------------------------------------- vehicle_front
+def test_vehicle_front_turns_on_within_15_m_and_off_beyond():
+    env = DrivingEnv(observations=("state",), number_of_vehicles=2, task_mode="fixed")
+    env.reset(seed=0)
+    lane, lane_s, _ = env._route.lane_at(env._progress)
+    place_traffic_car(env, 1, env._network.reverse[lane], 1.0)  # far away, the other way
+    readings = []
+    for gap in (20.0, 16.0, 14.5, 8.0, -6.0):
+        place_traffic_car(env, 0, lane, lane_s + gap)
+        env._measure_lane()
+        readings.append(env._observe()["state"][3])
+    assert readings == [0.0, 0.0, 1.0, 1.0, 0.0]
+    # a car in the oncoming lane beside the route is not "in front"
+    opposite = env._network.reverse[lane]
+    length = env._network.lanes[lane].length
+    place_traffic_car(env, 0, opposite, length - lane_s - 8.0)
+    env._measure_lane()
+    assert env._observe()["state"][3] == 0.0
+
+
+def test_vehicle_front_comes_on_as_the_ego_closes_in():
+    env = DrivingEnv(observations=("state",), number_of_vehicles=1, task_mode="fixed")
+    env.reset(seed=0)
+    lane, lane_s, _ = env._route.lane_at(env._progress)
+    place_traffic_car(env, 0, lane, lane_s + 30.0)
+    env._traffic.desired_speed[:] = 0.0  # a car standing in the lane
+    seen = []
+    for _ in range(60):
+        obs, _, terminated, _, info = env.step(7)  # drive towards it
+        seen.append(obs["state"][3])
+        if terminated:
+            break
+    assert seen[0] == 0.0 and max(seen) == 1.0
+
+
+# ---------------------------------------------------------------------- collisions
+def test_positive_steering_turns_right_as_in_carla():
+    env = DrivingEnv(observations=("state",), number_of_vehicles=0, task_mode="fixed")
+    env.reset(seed=0)
+    heading = env._ego.heading
+    for _ in range(5):
+        env.step(8)  # accelerate, steer +0.3
+    assert env._ego.heading < heading
+    assert env._lateral > 0 and env._delta_yaw > 0
+
+
+def test_hitting_the_kerb_terminates_with_the_collision_in_info():
+    env = DrivingEnv(observations=("state",), number_of_vehicles=0, task_mode="fixed")
+    env.reset(seed=0)
+    for _ in range(100):
+        _, reward, terminated, truncated, info = env.step(8)  # accelerate, steer right
+        if terminated or truncated:
+            break
+    assert terminated and not truncated
+    assert info["collision"] == "kerb"
+    assert info["rewards"]["r_collision"] == -1.0 and reward < -150
+
+
+def test_driving_into_a_car_terminates_with_vehicle_collision():
+    env = DrivingEnv(observations=("state",), number_of_vehicles=1, task_mode="fixed")
+    env.reset(seed=0)
+    lane, lane_s, _ = env._route.lane_at(env._progress)
+    place_traffic_car(env, 0, lane, lane_s + 20.0)
+    env._traffic.desired_speed[:] = 0.0
+    for _ in range(100):
+        _, _, terminated, truncated, info = env.step(7)
+        if terminated or truncated:
+            break
+    assert terminated and info["collision"] == "vehicle"
+
+
+def boxes_overlap(a: np.ndarray, b: np.ndarray) -> bool:
+    """Separating-axis test of two convex quadrilaterals (4, 2)."""
+    for poly in (a, b):
+        edges = np.roll(poly, -1, axis=0) - poly
+        for nx, ny in np.stack([-edges[:, 1], edges[:, 0]], axis=1):
+            pa, pb = a @ (nx, ny), b @ (nx, ny)
+            if pa.max() < pb.min() or pb.max() < pa.min():
+                return False
+    return True
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_traffic_cars_never_collide_with_each_other(seed):
+    env = DrivingEnv(observations=("state",), number_of_vehicles=20, number_of_walkers=6,
+                     task_mode="fixed")
+    env.reset(seed=seed)
+    traffic = env._traffic
+    start_lanes = traffic.lane.copy()
+    speeds, crossings = [], 0
+    for _ in range(3000):
+        previous = traffic.lane.copy()
+        env.step(1)  # the ego brakes and stays where it is: traffic drives round it
+        crossings += int(np.sum(env._network.is_connector[traffic.lane] & (traffic.lane != previous)))
+        speeds.append(traffic.speed.mean())
+        corners = traffic.corners()
+        centres = traffic.poses[:, :2]
+        close = np.hypot(*(centres[:, None] - centres[None]).transpose(2, 0, 1)) < CAR_LENGTH + 0.5
+        for i, j in zip(*np.nonzero(np.triu(close, 1))):
+            assert not boxes_overlap(corners[i], corners[j]), f"cars {i} and {j} collided"
+    assert np.mean(speeds) > 2.0  # they did drive
+    assert crossings > 40  # through many intersections and corners
+    assert not np.array_equal(traffic.lane, start_lanes)
+
+
+def test_box_corners_are_a_car():
+    corners = box_corners(np.array([1.0]), np.array([2.0]), np.array([math.pi / 2]), CAR_LENGTH, CAR_WIDTH)[0]
+    np.testing.assert_allclose(corners[0], [1.0 - CAR_WIDTH / 2, 2.0 + CAR_LENGTH / 2], atol=1e-12)
+    assert np.hypot(*(corners[0] - corners[2])) == pytest.approx(math.hypot(CAR_LENGTH, CAR_WIDTH))
+
+
+# ---------------------------------------------------------------------- towns
+@pytest.mark.parametrize("make", [grid_town, loop_town, lambda: random_town(np.random.default_rng(4))])
+def test_towns_are_closed_lane_graphs_with_exact_headings(make):
+    network = make()
+    for lane in network.lanes:
+        assert lane.successors, "every lane leads somewhere"
+        for nxt in lane.successors:
+            np.testing.assert_allclose(network.lanes[nxt].points[0], lane.points[-1], atol=1e-9)
+            assert abs(math.remainder(network.lanes[nxt].headings[0] - lane.headings[-1], 2 * math.pi)) < 1e-9
+        # on arcs each chord points half-way between the tangents at its ends; on lines along them
+        step = np.diff(lane.points, axis=0)
+        chord = np.arctan2(step[:, 1], step[:, 0])
+        middle = lane.headings[:-1] + 0.5 * wrap_angle(np.diff(lane.headings))
+        assert np.abs(wrap_angle(chord - middle)).max() < 1e-6
+    assert len(network.buildings) > 0 and len(network.kerbs) > 0
+
+
+def test_every_random_draw_comes_from_np_random():
+    a = DrivingEnv(town="random", observations=("state",))
+    b = DrivingEnv(town="random", observations=("state",))
+    a.reset(seed=11)
+    np.random.seed(0)
+    b.reset(seed=11)  # the global numpy state must not matter
+    np.testing.assert_array_equal(a._network.nodes, b._network.nodes)
+    np.testing.assert_array_equal(a._traffic.poses, b._traffic.poses)
