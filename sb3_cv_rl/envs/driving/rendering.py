@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 
 from sb3_cv_rl.envs.driving.road import SIDEWALK_WIDTH, RoadNetwork
+from sb3_cv_rl.envs.driving.world import point_segment_distance
 
 SHIFT = 3  # sub-pixel bits of cv2 polygon coordinates
 SCALE = 1 << SHIFT
@@ -64,10 +65,14 @@ class MapRaster:
         dashes = [self.pixels(d) for c in network.centre_lines for d in _dashes(c, 3.0, 3.0)]
 
         self.drivable = np.zeros(shape, np.uint8)
-        cv2.fillPoly(self.drivable, roads, 255, cv2.LINE_8, SHIFT)
+        for road in roads:  # one call each: cv2 fills overlapping polygons of one call even-odd
+            cv2.fillPoly(self.drivable, [road], 255, cv2.LINE_8, SHIFT)
+        self.kerbs = np.zeros(shape, np.uint8)
+        cv2.polylines(self.kerbs, kerbs, False, 255, max(1, int(round(0.25 / metres_per_pixel))),
+                      cv2.LINE_8, SHIFT)
 
         self.birdeye = np.zeros(shape + (3,), np.uint8)
-        cv2.fillPoly(self.birdeye, roads, BIRDEYE_ROAD, cv2.LINE_8, SHIFT)
+        self.birdeye[self.drivable > 0] = BIRDEYE_ROAD
         cv2.fillPoly(self.birdeye, buildings, BIRDEYE_BUILDING, cv2.LINE_8, SHIFT)
         cv2.polylines(self.birdeye, kerbs, False, BIRDEYE_KERB, line, cv2.LINE_8, SHIFT)
         cv2.polylines(self.birdeye, dashes, False, BIRDEYE_LINE, line, cv2.LINE_8, SHIFT)
@@ -136,6 +141,8 @@ class EgoWindow:
         self.half = obs_range / 2
         self.forward = (math.cos(heading), math.sin(heading))
         self.right = (math.sin(heading), -math.cos(heading))
+        self.ego_col = self.half / self.mpp - 0.5  # where the ego's centre is
+        self.ego_row = self.ahead / self.mpp - 0.5
 
     def to_pixels(self, points: np.ndarray) -> np.ndarray:
         """World points (..., 2) as float window pixel coordinates (col, row)."""
@@ -176,7 +183,8 @@ class Dashcam:
         self.focal = (width / 2) / math.tan(math.radians(fov) / 2)
         self.cx, self.cy = width / 2, height / 2
         self.mount_height, self.mount_forward, self.far = mount_height, mount_forward, far
-        self.near = 0.3
+        self.near = 0.3  # [m] depth of the near clipping plane
+        self.mover_reach = 60.0  # [m] (Manhattan) cars and walkers farther away are not drawn
         self.sky_rows = min(height, int(math.ceil(self.cy - 0.5 + self.focal * mount_height / far)))
         t = np.linspace(0.0, 1.0, height)[:, None, None]
         self.sky = np.broadcast_to(
@@ -184,7 +192,9 @@ class Dashcam:
             (height, width, 3)).copy()
         h = mount_height
         self._column_slopes = (np.arange(width) + 0.5 - self.cx) / self.focal
-        self._rows = np.arange(height, dtype=np.float64)
+        self._columns = np.arange(width)
+        self._rows = np.arange(height, dtype=np.float64)[:, None]
+        self._no_walls = np.full(width, np.inf)
         self._ground_from_pixel = np.array([[h, 0.0, h * (0.5 - self.cx)],
                                             [0.0, 0.0, self.focal * h],
                                             [0.0, 1.0, 0.5 - self.cy]])
@@ -195,13 +205,12 @@ class Dashcam:
         return x + fx * self.mount_forward, y + fy * self.mount_forward, fx, fy, fy, -fx
 
     def render(self, raster: MapRaster, ego: tuple[float, float, float], walls: "Walls",
-               corners: np.ndarray, heights: np.ndarray, colours: list[tuple[int, int, int]]
-               ) -> np.ndarray:
+               corners: np.ndarray, heights: np.ndarray, colours: np.ndarray) -> np.ndarray:
         """The camera image (H, W, 3) uint8.
 
         :param walls: the buildings' walls.
         :param corners: (K, 4, 2) footprints of the moving things with height (cars, walkers).
-        :param heights: (K,) their heights [m]; ``colours``: their RGB colours.
+        :param heights: (K,) their heights [m]; ``colours``: (K, 3) their RGB colours.
         """
         cx, cy, fx, fy, rx, ry = pose = self.pose(*ego)
         world_from_ground = np.array([[rx, fx, cx], [ry, fy, cy], [0.0, 0.0, 1.0]])
@@ -210,136 +219,145 @@ class Dashcam:
                                     flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                                     borderMode=cv2.BORDER_CONSTANT, borderValue=GROUND_GRASS)
         image[: self.sky_rows] = self.sky[: self.sky_rows]
-        wall_depth, wall_mask = self._draw_walls(image, pose, walls)
+        index = walls.near(cx, cy)
+        faces = [(walls.ends[index], walls.normal[index], walls.height[index],
+                  walls.colour[index], walls.box[index])]
+        movers = None
         if len(corners):
-            self._draw_boxes(image, pose, corners, heights, colours, wall_depth, wall_mask)
+            dx, dy = corners[:, 0, 0] - cx, corners[:, 0, 1] - cy
+            ahead = dx * fx + dy * fy
+            near = np.flatnonzero((ahead > -6.0) & (np.abs(dx) + np.abs(dy) < self.mover_reach))
+            if len(near):
+                faces.append(_box_faces(corners[near], heights[near], colours[near], near))
+                movers = (corners, heights, colours)
+        self._draw_faces(image, pose, faces, movers)
         return image
 
-    def _draw_walls(self, image: np.ndarray, pose: tuple[float, ...], walls: "Walls"
-                    ) -> tuple[np.ndarray, np.ndarray | None]:
-        """Cast one ray per image column against the walls facing the camera and fill each
-        column's wall span; returns the wall depth of each column (inf: none) and the wall mask."""
+    def _draw_faces(self, image: np.ndarray, pose: tuple[float, ...], groups: list[tuple],
+                    movers: tuple[np.ndarray, np.ndarray, np.ndarray] | None) -> None:
+        """Extrude ground segments into vertical faces and paint them far to near (by box)."""
         cx, cy, fx, fy, rx, ry = pose
-        ends = walls.ends - (cx, cy)  # (S, 2, 2)
-        depth = ends[..., 0] * fx + ends[..., 1] * fy
-        side = ends[..., 0] * rx + ends[..., 1] * ry
-        mid_x, mid_y = walls.mid[:, 0] - cx, walls.mid[:, 1] - cy
-        keep = (walls.normal[:, 0] * mid_x + walls.normal[:, 1] * mid_y < 0)  # facing the camera
-        keep &= (depth.max(axis=1) > self.near) & (depth.min(axis=1) < self.far)
-        slope = self.width / 2 / self.focal
-        keep &= ~((side[:, 0] > slope * depth[:, 0]) & (side[:, 1] > slope * depth[:, 1]))
-        keep &= ~((side[:, 0] < -slope * depth[:, 0]) & (side[:, 1] < -slope * depth[:, 1]))
-        index = np.flatnonzero(keep)
-        if len(index) == 0:
-            return np.full(self.width, np.inf), None
-        z0, z1 = depth[index, 0], depth[index, 1]
-        x0, x1 = side[index, 0], side[index, 1]
-        a = self._column_slopes[:, None]
-        dz, dx = z1 - z0, x1 - x0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = (a * z0 - x0) / (dx - a * dz)
-        z = z0 + t * dz
-        z[~((t >= 0.0) & (t <= 1.0) & (z > self.near))] = np.inf
-        nearest = z.argmin(axis=1)
-        columns = np.arange(self.width)
-        wall_depth = z[columns, nearest]
-        hit = np.isfinite(wall_depth)
-        if not hit.any():
-            return wall_depth, None
-        which = index[nearest]
-        f, h0 = self.focal, self.mount_height
-        safe = np.where(hit, wall_depth, 1.0)
-        top = self.cy - 0.5 + f * (h0 - walls.height[which]) / safe
-        bottom = self.cy - 0.5 + f * h0 / safe
-        rows = self._rows[:, None]
-        mask = (rows >= top) & (rows <= bottom) & hit
-        colour = walls.colour[which]
-        corner = np.zeros(self.width, bool)
-        corner[1:] = which[1:] != which[:-1]  # darken the columns where one wall meets another
-        colour = np.where(corner[:, None], colour * 0.7, colour).astype(np.uint8)
-        image[mask] = np.broadcast_to(colour, image.shape)[mask]
-        self._wall_colour = colour
-        return wall_depth, mask
-
-    def _draw_boxes(self, image: np.ndarray, pose: tuple[float, ...], corners: np.ndarray,
-                    heights: np.ndarray, colours: list[tuple[int, int, int]],
-                    wall_depth: np.ndarray, wall_mask: np.ndarray | None) -> None:
-        cx, cy, fx, fy, rx, ry = pose
-        dx, dy = corners[..., 0] - cx, corners[..., 1] - cy
-        depth = dx * fx + dy * fy
-        side = dx * rx + dy * ry
-        limit = (self.width / 2 / self.focal) * np.maximum(depth, self.near)
-        visible = (depth.max(axis=1) > self.near) & (depth.min(axis=1) < self.far)
-        visible &= ~np.all(side > limit + 0.5, axis=1) & ~np.all(side < -limit - 0.5, axis=1)
-        order = np.flatnonzero(visible)
-        if len(order) == 0:
+        ends = np.concatenate([g[0] for g in groups])
+        normal = np.concatenate([g[1] for g in groups])
+        ex0, ey0, ex1, ey1 = ends[:, 0] - cx, ends[:, 1] - cy, ends[:, 2] - cx, ends[:, 3] - cy
+        z0, z1 = ex0 * fx + ey0 * fy, ex1 * fx + ey1 * fy
+        x0, x1 = ex0 * rx + ey0 * ry, ex1 * rx + ey1 * ry
+        slope = self.width / 2 / self.focal + 0.05
+        keep = normal[:, 0] * (ex0 + ex1) + normal[:, 1] * (ey0 + ey1) < 0  # facing the camera
+        keep &= ((z0 > self.near) | (z1 > self.near)) & ((z0 < self.far) | (z1 < self.far))
+        keep &= ~((x0 > slope * z0) & (x1 > slope * z1)) & ~((x0 < -slope * z0) & (x1 < -slope * z1))
+        if not keep.any():
             return
-        order = order[np.argsort(-np.hypot(dx[order], dy[order]).min(axis=1))]  # far to near
-        z = np.maximum(depth[order], self.near)
-        u = self.cx + self.focal * side[order] / z - 0.5
+        z0, z1, x0, x1 = z0[keep], z1[keep], x0[keep], x1[keep]
+        height = np.concatenate([g[2] for g in groups])[keep]
+        colour = np.concatenate([g[3] for g in groups])[keep]
+        box = np.concatenate([g[4] for g in groups])[keep]
+        # clip to the near plane
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t0 = np.where(z0 < self.near, (self.near - z0) / (z1 - z0), 0.0)
+            t1 = np.where(z1 < self.near, (self.near - z1) / (z0 - z1), 0.0)
+        x0, z0, x1, z1 = x0 + t0 * (x1 - x0), z0 + t0 * (z1 - z0), x1 + t1 * (x0 - x1), z1 + t1 * (z0 - z1)
         f, h0 = self.focal, self.mount_height
-        v_bottom = self.cy + f * h0 / z - 0.5
-        v_top = self.cy + f * (h0 - heights[order, None]) / z - 0.5
-        bottom = np.round(np.stack([u, v_bottom], axis=2) * SCALE).astype(np.int32)
-        top = np.round(np.stack([u, v_top], axis=2) * SCALE).astype(np.int32)
-        fp = corners[order]
-        edge = np.roll(fp, -1, axis=1) - fp
-        area = np.sum(fp[..., 0] * np.roll(fp[..., 1], -1, axis=1)
-                      - np.roll(fp[..., 0], -1, axis=1) * fp[..., 1], axis=1)
-        orientation = np.where(area > 0, 1.0, -1.0)[:, None]  # counter-clockwise footprints: +1
-        nx, ny = orientation * edge[..., 1], -orientation * edge[..., 0]  # outward normals
-        mid = fp + 0.5 * edge
-        facing = (cx - mid[..., 0]) * nx + (cy - mid[..., 1]) * ny > 0
-        behind = (depth[order] <= self.near) & (np.roll(depth[order], -1, axis=1) <= self.near)
-        facing &= ~behind
-        shade = 0.55 + 0.45 * np.abs(nx * rx + ny * ry) / np.maximum(np.hypot(nx, ny), 1e-9)
-        span = np.clip(np.stack([np.floor(u.min(axis=1)), np.ceil(u.max(axis=1))], axis=1),
-                       0, self.width - 1).astype(np.int64)
-        nearest = z.min(axis=1)
-        for row, k in enumerate(order.tolist()):
-            c0, c1 = span[row]
-            in_front = wall_depth[c0:c1 + 1] < nearest[row]
-            if in_front.all():
-                continue  # hidden behind a building
-            colour = colours[k]
-            for i in np.flatnonzero(facing[row]).tolist():
-                j = (i + 1) % 4
-                face = np.stack([bottom[row, i], bottom[row, j], top[row, j], top[row, i]])
-                cv2.fillPoly(image, [face], tuple(int(c * shade[row, i]) for c in colour),
-                             cv2.LINE_8, SHIFT)
-            if heights[k] < h0:
-                cv2.fillPoly(image, [top[row]], tuple(min(255, int(c * 1.15) + 10) for c in colour),
-                             cv2.LINE_8, SHIFT)
-            if in_front.any() and wall_mask is not None:  # partly hidden: put the walls back
-                self._wall_layer_fix(image, wall_mask, wall_depth, nearest[row], c0, c1)
+        u0, u1 = self.cx - 0.5 + f * x0 / z0, self.cx - 0.5 + f * x1 / z1
+        b0, b1 = self.cy - 0.5 + f * h0 / z0, self.cy - 0.5 + f * h0 / z1
+        top0, top1 = self.cy - 0.5 + f * (h0 - height) / z0, self.cy - 0.5 + f * (h0 - height) / z1
+        quads = np.stack([u0, b0, u1, b1, u1, top1, u0, top0], axis=1).reshape(-1, 4, 2)
+        quads = np.round(np.clip(quads, -4096, 4096) * SCALE).astype(np.int32)
+        # far boxes first; a box's faces together, then its top (when seen from above)
+        distance = np.minimum(z0 * z0 + x0 * x0, z1 * z1 + x1 * x1)
+        order = np.lexsort((np.arange(len(box)), -_box_min(box, distance)))
+        colours = colour.tolist()
+        boxes = box.tolist()
+        last = len(order) - 1
+        order = order.tolist()
+        for n, k in enumerate(order):
+            cv2.fillPoly(image, [quads[k]], colours[k], cv2.LINE_8, SHIFT)
+            b = boxes[k]
+            if b < 0 and movers is not None and (n == last or boxes[order[n + 1]] != b):
+                i = -1 - b  # a mover: its top after its sides
+                corners, heights, colours_in = movers
+                top = tuple(min(255, int(c * 1.15) + 10) for c in colours_in[i].tolist())
+                self._draw_top(image, pose, corners[i], float(heights[i]), top)
 
-    def _wall_layer_fix(self, image: np.ndarray, wall_mask: np.ndarray, wall_depth: np.ndarray,
-                        depth: float, c0: int, c1: int) -> None:
-        columns = np.zeros(self.width, bool)
-        columns[c0:c1 + 1] = wall_depth[c0:c1 + 1] < depth
-        mask = wall_mask & columns[None, :]
-        image[mask] = np.broadcast_to(self._wall_colour, image.shape)[mask]
+    def _draw_top(self, image: np.ndarray, pose: tuple[float, ...], footprint: np.ndarray,
+                  height: float, colour: tuple[int, int, int]) -> None:
+        """The top of a box lower than the camera, if it lies in front of it."""
+        cx, cy, fx, fy, rx, ry = pose
+        dx, dy = footprint[:, 0] - cx, footprint[:, 1] - cy
+        z = dx * fx + dy * fy
+        if height >= self.mount_height or z.min() <= self.near:
+            return
+        x = dx * rx + dy * ry
+        f = self.focal
+        pts = np.stack([self.cx - 0.5 + f * x / z, self.cy - 0.5 + f * (self.mount_height - height) / z], axis=1)
+        cv2.fillPoly(image, [np.round(pts * SCALE).astype(np.int32)], colour, cv2.LINE_8, SHIFT)
+
+
+def _box_min(box: np.ndarray, distance: np.ndarray) -> np.ndarray:
+    """For each face, the smallest distance of any kept face of the same box."""
+    unique, inverse = np.unique(box, return_inverse=True)
+    smallest = np.full(len(unique), np.inf)
+    np.minimum.at(smallest, inverse, distance)
+    return smallest[inverse]
+
+
+def _box_faces(corners: np.ndarray, heights: np.ndarray, colours: np.ndarray, ids: np.ndarray
+               ) -> tuple:
+    """Faces (as for walls) of boxes (K, 4, 2), shaded by their direction; box ids are -1 - id."""
+    nxt = corners[:, _NEXT]
+    ends = np.concatenate([corners, nxt], axis=2).reshape(-1, 4)
+    edge = (nxt - corners).reshape(-1, 2)
+    area = np.sum(corners[..., 0] * nxt[..., 1] - nxt[..., 0] * corners[..., 1], axis=1)
+    sign = np.repeat(np.where(area > 0, 1.0, -1.0), 4)
+    length = np.maximum(np.hypot(edge[:, 0], edge[:, 1]), 1e-9)
+    normal = np.stack([sign * edge[:, 1], -sign * edge[:, 0]], axis=1) / length[:, None]
+    box = np.repeat(-1 - ids, 4)
+    shade = np.tile([1.0, 0.75, 0.9, 0.75], len(corners))  # front, sides, back
+    colour = (np.repeat(colours, 4, axis=0) * shade[:, None]).astype(np.uint8)
+    return ends, normal, np.repeat(heights, 4), colour, box
+
+
+_NEXT = [1, 2, 3, 0]  # the next corner of a box
 
 
 class Walls:
-    """The buildings' walls as segments with outward normals, heights and colours.
+    """The buildings' walls as segments with outward normals, heights and colours, and a grid
+    that finds the ones a camera at some place can see within ``reach`` metres.
 
-    :param network: the town; its buildings are boxes with counter-clockwise corners.
+    :param network: the town.
+    :param reach: [m] walls farther than this from the camera are not drawn.
     """
 
-    def __init__(self, network: RoadNetwork) -> None:
+    CELL = 20.0  # [m]
+
+    def __init__(self, network: RoadNetwork, reach: float = 60.0) -> None:
         boxes = np.array(network.buildings).reshape(-1, 4, 2)
-        self.ends = np.stack([boxes, np.roll(boxes, -1, axis=1)], axis=2).reshape(-1, 2, 2)
-        edge = self.ends[:, 1] - self.ends[:, 0]
-        area = np.sum(boxes[..., 0] * np.roll(boxes[..., 1], -1, axis=1)
-                      - np.roll(boxes[..., 0], -1, axis=1) * boxes[..., 1], axis=1)
+        ends = np.stack([boxes, boxes[:, _NEXT]], axis=2).reshape(-1, 2, 2)
+        self.ends = ends.reshape(-1, 4)
+        edge = ends[:, 1] - ends[:, 0]
+        area = np.sum(boxes[..., 0] * boxes[:, _NEXT, 1] - boxes[:, _NEXT, 0] * boxes[..., 1], axis=1)
         sign = np.repeat(np.where(area > 0, 1.0, -1.0), 4)
         length = np.maximum(np.hypot(edge[:, 0], edge[:, 1]), 1e-9)
         self.normal = np.stack([sign * edge[:, 1], -sign * edge[:, 0]], axis=1) / length[:, None]
-        self.mid = self.ends.mean(axis=1)
         self.height = np.repeat(network.building_heights(), 4)
         shade = 0.62 + 0.38 * np.abs(self.normal[:, 1])  # north and south faces lighter
-        self.colour = np.array(BUILDING_COLOUR)[None, :] * shade[:, None]
+        self.colour = (np.array(BUILDING_COLOUR)[None, :] * shade[:, None]).astype(np.uint8)
+        self.box = np.repeat(np.arange(len(boxes)), 4)  # the building of each wall
+        x0, y0, x1, y1 = network.bounds
+        self.x0, self.y0 = x0, y0
+        self.nx = int(math.ceil((x1 - x0) / self.CELL))
+        self.ny = int(math.ceil((y1 - y0) / self.CELL))
+        centres = np.stack(np.meshgrid(x0 + (np.arange(self.nx) + 0.5) * self.CELL,
+                                       y0 + (np.arange(self.ny) + 0.5) * self.CELL), axis=-1)
+        distance = point_segment_distance(centres.reshape(-1, 2), self.ends)
+        limit = reach + self.CELL / math.sqrt(2)
+        self.cells = [np.flatnonzero(row <= limit) for row in distance]
+
+    def near(self, x: float, y: float) -> np.ndarray:
+        """Indices of the walls that can be within ``reach`` of (x, y)."""
+        i = min(max(int((x - self.x0) // self.CELL), 0), self.nx - 1)
+        j = min(max(int((y - self.y0) // self.CELL), 0), self.ny - 1)
+        return self.cells[j * self.nx + i]
 
 
 def walls_of(network: RoadNetwork) -> Walls:

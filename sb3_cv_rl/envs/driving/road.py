@@ -250,6 +250,14 @@ class RoadNetwork:
         for lane in self.lanes:
             polygons.append(np.concatenate([self.lane_edge(lane.index, -half),
                                             self.lane_edge(lane.index, half)[::-1]]))
+        # intersections: the area inside the kerbs that go round the node
+        for node in range(len(self.nodes)):
+            if len(self.incoming[node]) < 3:
+                continue
+            kerbs = [self.lane_edge(self.rightmost_connector[lane], half) for lane in self.incoming[node]]
+            centre = self.nodes[node]
+            angle = [math.atan2(*(k[len(k) // 2] - centre)[::-1]) for k in kerbs]
+            polygons.append(np.concatenate([kerbs[i] for i in np.argsort(angle)]))
         return polygons
 
     def _place_buildings(self) -> list[np.ndarray]:

@@ -54,6 +54,7 @@ class Route:
         self._ax, self._ay = self.points[:-1, 0].copy(), self.points[:-1, 1].copy()
         self._ex, self._ey = np.diff(self.points[:, 0]), np.diff(self.points[:, 1])
         self._inv_len2 = 1.0 / np.maximum(self._ex**2 + self._ey**2, 1e-12)
+        self._inv_step = 1.0 / np.maximum(steps, 1e-12)
 
     @classmethod
     def plan(cls, network: RoadNetwork, lane: int, s: float, length: float,
@@ -119,10 +120,13 @@ class Route:
     def waypoints(self, s: float, count: int, spacing: float) -> np.ndarray:
         """(count, 3) x, y, heading of waypoints every ``spacing`` metres ahead of progress ``s``."""
         ahead = np.minimum(s + spacing * np.arange(1, count + 1), self.s[-1])
-        x = np.interp(ahead, self.s, self.points[:, 0])
-        y = np.interp(ahead, self.s, self.points[:, 1])
-        i = np.clip(np.searchsorted(self.s, ahead) - 1, 0, len(self.s) - 2)
-        return np.stack([x, y, self.headings[i]], axis=1)
+        i = np.minimum(np.searchsorted(self.s, ahead, side="right") - 1, len(self.s) - 2)
+        t = (ahead - self.s[i]) * self._inv_step[i]
+        out = np.empty((count, 3))
+        out[:, 0] = self._ax[i] + t * self._ex[i]
+        out[:, 1] = self._ay[i] + t * self._ey[i]
+        out[:, 2] = self.headings[i]
+        return out
 
     def lane_at(self, s: float) -> tuple[int, float, int]:
         """(lane, s along that lane, the route's lane before it or -1) at route progress ``s``."""

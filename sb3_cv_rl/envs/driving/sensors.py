@@ -20,6 +20,7 @@ from sb3_cv_rl.envs.driving.rendering import (
     BIRDEYE_ROUTE,
     BIRDEYE_VEHICLE,
     BIRDEYE_WALKER,
+    SCALE,
     SHIFT,
     VEHICLE_COLOURS,
     WALKER_COLOUR,
@@ -30,6 +31,8 @@ from sb3_cv_rl.envs.driving.rendering import (
 )
 from sb3_cv_rl.envs.driving.route import Route
 from sb3_cv_rl.envs.driving.world import CAR_LENGTH, CAR_WIDTH, WALKER_RADIUS, World, box_corners
+
+_NEXT = [1, 2, 3, 0]  # the next corner of a box
 
 VEHICLE_HEIGHT = 1.5  # [m]
 WALKER_HEIGHT = 1.8  # [m]
@@ -80,18 +83,22 @@ class Scene:
     def walker_corners(self) -> np.ndarray:
         """(W, 4, 2) walkers as small squares (what the LIDAR and dashcam see of them)."""
         n = len(self.walker_xy)
+        if n == 0:
+            return np.zeros((0, 4, 2))
         return box_corners(self.walker_xy[:, 0], self.walker_xy[:, 1], np.zeros(n),
                            2 * WALKER_RADIUS, 2 * WALKER_RADIUS)
 
     @cached_property
     def agent_segments(self) -> np.ndarray:
-        """(A, 4) outline segments of the cars and walkers within 60 m."""
-        corners = np.concatenate([self.vehicle_corners, self.walker_corners])
+        """(A, 4) outline segments of the cars and walkers within 60 m (Manhattan)."""
+        corners = self.vehicle_corners
+        if len(self.walker_xy):
+            corners = np.concatenate([corners, self.walker_corners])
         if len(corners) == 0:
             return np.zeros((0, 4))
-        near = np.hypot(corners[:, 0, 0] - self.ego[0], corners[:, 0, 1] - self.ego[1]) < 60.0
-        corners = corners[near]
-        return np.concatenate([corners, np.roll(corners, -1, axis=1)], axis=2).reshape(-1, 4)
+        first = corners[:, 0]
+        corners = corners[np.abs(first[:, 0] - self.ego[0]) + np.abs(first[:, 1] - self.ego[1]) < 60.0]
+        return np.concatenate([corners, corners[:, _NEXT]], axis=2).reshape(-1, 4)
 
     def route_pixels(self) -> np.ndarray:
         """The route from the ego through the waypoints, as fixed-point window coordinates."""
@@ -135,23 +142,28 @@ class CameraSensor(ImageSensor):
         self.dashcam = Dashcam(config.obs_size, config.obs_size, config.camera_fov)
         n = config.number_of_vehicles
         self._vehicle_heights = np.full(n, VEHICLE_HEIGHT)
-        self._colours = [VEHICLE_COLOURS[i % len(VEHICLE_COLOURS)] for i in range(n)]
+        self._colours = np.array([VEHICLE_COLOURS[i % len(VEHICLE_COLOURS)] for i in range(n)],
+                                 dtype=np.float64).reshape(-1, 3)
 
     def observe(self, scene: Scene) -> np.ndarray:
         n_v, n_w = len(scene.vehicle_corners), len(scene.walker_xy)
         if n_w:
             corners = np.concatenate([scene.vehicle_corners, scene.walker_corners])
             heights = np.concatenate([self._vehicle_heights[:n_v], np.full(n_w, WALKER_HEIGHT)])
+            colours = np.concatenate([self._colours[:n_v], np.tile(WALKER_COLOUR, (n_w, 1))])
         else:
-            corners, heights = scene.vehicle_corners, self._vehicle_heights[:n_v]
-        return self.dashcam.render(scene.raster, scene.ego, scene.walls, corners, heights,
-                                   self._colours[:n_v] + [WALKER_COLOUR] * n_w)
+            corners, heights, colours = scene.vehicle_corners, self._vehicle_heights[:n_v], self._colours[:n_v]
+        return self.dashcam.render(scene.raster, scene.ego, scene.walls, corners, heights, colours)
 
 
 class LidarSensor(ImageSensor):
     """gym-carla's LIDAR image over the ego window: channel 0 (red) the points where rays hit
     cars, walkers, kerbs or buildings; channel 1 (green) the drivable ground the rays reach;
-    channel 2 (blue) the route waypoints."""
+    channel 2 (blue) the route waypoints.
+
+    The LIDAR sits on the roof, as gym-carla's: its ``lidar_rays`` rays pass over the kerbs (which
+    show wherever the rays reach them) and stop at buildings, cars and walkers.
+    """
 
     name = "lidar"
 
@@ -161,24 +173,38 @@ class LidarSensor(ImageSensor):
         self.max_range = math.hypot(max(ahead, config.d_behind), config.obs_range / 2)
         self.n_rays = config.lidar_rays
         self.route_width = max(1, int(round(1.0 / config.metres_per_pixel)))
+        self._angles = np.arange(self.n_rays) * (2 * math.pi / self.n_rays)
+        # ray k in window pixels per metre: forward is up (-row), the car's right is +col
+        self._col_step = -np.sin(self._angles) / config.metres_per_pixel
+        self._row_step = -np.cos(self._angles) / config.metres_per_pixel
+        dot = int(round(0.3 / config.metres_per_pixel))  # hit points about 0.3 m across
+        self._dot = np.ones((dot, dot), np.uint8) if dot > 1 else None
 
     def observe(self, scene: Scene) -> np.ndarray:
         size = self.config.obs_size
         x, y, heading = scene.ego
-        angles = heading + np.arange(self.n_rays) * (2 * math.pi / self.n_rays)
+        angles = heading + self._angles
         distance = scene.world.cast_rays((x, y), angles, self.max_range, scene.agent_segments,
-                                         self.config.lidar_backend)
-        ends = np.stack([x + distance * np.cos(angles), y + distance * np.sin(angles)], axis=1)
+                                         kerbs=False, backend=self.config.lidar_backend)
         window = scene.window
+        # ray ends in window pixels: polar offsets from the ego turn with the car, so they are
+        # the rays' fixed directions in the window times the distances
+        cols = window.ego_col + distance * self._col_step
+        rows = window.ego_row + distance * self._row_step
         seen = np.zeros((size, size), np.uint8)
-        cv2.fillPoly(seen, [window.fixed(ends)], 255, cv2.LINE_8, SHIFT)
+        polygon = np.round(np.stack([cols, rows], axis=1) * SCALE).astype(np.int32)
+        cv2.fillPoly(seen, [polygon], 255, cv2.LINE_8, SHIFT)
         ground = cv2.bitwise_and(
             window.from_raster(scene.raster, scene.raster.drivable, cv2.INTER_NEAREST), seen)
-        obstacles = np.zeros((size, size), np.uint8)
-        hits = window.to_pixels(ends[distance < self.max_range])
-        cols, rows = np.round(hits).astype(np.int64).T
-        inside = (cols >= 0) & (cols < size) & (rows >= 0) & (rows < size)
-        obstacles[rows[inside], cols[inside]] = 255
+        # kerbs are low: the rays pass over them, and show them where they reach
+        obstacles = cv2.bitwise_and(
+            window.from_raster(scene.raster, scene.raster.kerbs, cv2.INTER_NEAREST), seen)
+        hit = distance < self.max_range
+        c, r = np.round(cols[hit]).astype(np.int64), np.round(rows[hit]).astype(np.int64)
+        inside = (c >= 0) & (c < size) & (r >= 0) & (r < size)
+        obstacles[r[inside], c[inside]] = 255
+        if self._dot is not None:
+            obstacles = cv2.dilate(obstacles, self._dot)
         route = np.zeros((size, size), np.uint8)
         if self.config.display_route:
             cv2.polylines(route, [scene.route_pixels()], False, 255, self.route_width,
@@ -215,7 +241,10 @@ class BirdeyeSensor(ImageSensor):
 
 class LidarScanSensor(Sensor):
     """Raw LIDAR beams as a vector: ``lidar_scan_beams`` distances, normalised by
-    ``lidar_scan_range``; beam 0 points straight ahead, the others follow counter-clockwise."""
+    ``lidar_scan_range``; beam 0 points straight ahead, the others follow counter-clockwise.
+
+    A planar scanner at bumper height: kerbs stop its beams, as do buildings, cars and walkers.
+    """
 
     name = "lidar_scan"
 
@@ -227,7 +256,7 @@ class LidarScanSensor(Sensor):
         x, y, heading = scene.ego
         angles = heading + np.arange(c.lidar_scan_beams) * (2 * math.pi / c.lidar_scan_beams)
         distance = scene.world.cast_rays((x, y), angles, c.lidar_scan_range, scene.agent_segments,
-                                         c.lidar_backend)
+                                         kerbs=True, backend=c.lidar_backend)
         return (distance / c.lidar_scan_range).astype(np.float32)
 
 

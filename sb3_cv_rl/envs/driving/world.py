@@ -23,8 +23,10 @@ from sb3_cv_rl.envs.driving.road import RoadNetwork
 KERB, BUILDING, EGO, VEHICLE, WALKER = 1, 2, 3, 4, 5
 CATEGORY = {KERB: 0b00001, BUILDING: 0b00010, EGO: 0b00100, VEHICLE: 0b01000, WALKER: 0b10000}
 KIND_NAMES = {KERB: "kerb", BUILDING: "building", VEHICLE: "vehicle", WALKER: "walker"}
-#: What the ego's LIDAR rays can hit: everything but the ego itself.
-LIDAR_FILTER = pymunk.ShapeFilter(mask=pymunk.ShapeFilter.ALL_MASKS() ^ CATEGORY[EGO])
+#: What a ray at bumper height hits: everything but the ego itself.
+LOW_RAY_FILTER = pymunk.ShapeFilter(mask=pymunk.ShapeFilter.ALL_MASKS() ^ CATEGORY[EGO])
+#: What a ray from the roof hits: it passes over the kerbs.
+HIGH_RAY_FILTER = pymunk.ShapeFilter(mask=pymunk.ShapeFilter.ALL_MASKS() ^ CATEGORY[EGO] ^ CATEGORY[KERB])
 
 CAR_LENGTH, CAR_WIDTH = 4.5, 2.0  # [m]
 WALKER_RADIUS = 0.35  # [m]
@@ -168,52 +170,59 @@ class World:
         return self.collision
 
     # ------------------------------------------------------------------ LIDAR
-    def nearby_segments(self, x: float, y: float, max_range: float) -> np.ndarray:
-        """(S, 4) scenery segments that can be within ``max_range`` of (x, y)."""
-        table = self._cell_tables.get(max_range)
+    def nearby_segments(self, x: float, y: float, max_range: float, kerbs: bool = True) -> np.ndarray:
+        """(S, 4) scenery segments (buildings, and kerbs if ``kerbs``) that can be within
+        ``max_range`` of (x, y)."""
+        key = (max_range, kerbs)
+        table = self._cell_tables.get(key)
         if table is None:
-            table = self._cell_tables[max_range] = self._build_cells(max_range)
+            segments = self.segments if kerbs else self.segments[self.segment_kinds == BUILDING]
+            table = self._cell_tables[key] = self._build_cells(segments, max_range)
         shape, cells = table
         x0, y0 = self.network.bounds[:2]
         i = min(max(int((x - x0) // CELL_SIZE), 0), shape[1] - 1)
         j = min(max(int((y - y0) // CELL_SIZE), 0), shape[0] - 1)
         return cells[j * shape[1] + i]
 
-    def _build_cells(self, max_range: float) -> tuple[tuple[int, int], list[np.ndarray]]:
+    def _build_cells(self, segments: np.ndarray, max_range: float
+                     ) -> tuple[tuple[int, int], list[np.ndarray]]:
         x0, y0, x1, y1 = self.network.bounds
         nx, ny = int(math.ceil((x1 - x0) / CELL_SIZE)), int(math.ceil((y1 - y0) / CELL_SIZE))
         cx = x0 + (np.arange(nx) + 0.5) * CELL_SIZE
         cy = y0 + (np.arange(ny) + 0.5) * CELL_SIZE
         centres = np.stack(np.meshgrid(cx, cy), axis=-1).reshape(-1, 2)
-        d = point_segment_distance(centres, self.segments)
+        d = point_segment_distance(centres, segments)
         reach = max_range + CELL_SIZE / math.sqrt(2) + 1e-6
-        cells = [self.segments[row <= reach] for row in d]
+        cells = [segments[row <= reach] for row in d]
         return (ny, nx), cells
 
     def cast_rays(self, origin: tuple[float, float], angles: np.ndarray, max_range: float,
-                  agent_segments: np.ndarray, backend: str = "numpy") -> np.ndarray:
+                  agent_segments: np.ndarray, kerbs: bool = True, backend: str = "numpy") -> np.ndarray:
         """Distance along each ray (world angles ``angles``, evenly spaced over 2 pi, increasing)
-        to the first kerb, building, car or walker, or ``max_range``.
+        to the first building, car or walker (and kerb, if ``kerbs``), or ``max_range``.
 
         :param agent_segments: (A, 4) outline segments of the other cars and walkers.
+        :param kerbs: whether kerbs stop the rays (a scanner at bumper height) or not (one on
+            the roof, which sees over them).
         :param backend: ``numpy`` (vectorised) or ``pymunk`` (``segment_query_first`` per ray).
         """
         if backend == "pymunk":
-            return self._cast_rays_pymunk(origin, angles, max_range)
-        segments = self.nearby_segments(origin[0], origin[1], max_range)
+            return self._cast_rays_pymunk(origin, angles, max_range,
+                                          LOW_RAY_FILTER if kerbs else HIGH_RAY_FILTER)
+        segments = self.nearby_segments(origin[0], origin[1], max_range, kerbs)
         if len(agent_segments):
             segments = np.concatenate([segments, agent_segments])
         return cast_rays(origin, float(angles[0]), len(angles), max_range, segments)
 
     def _cast_rays_pymunk(self, origin: tuple[float, float], angles: np.ndarray,
-                          max_range: float) -> np.ndarray:
+                          max_range: float, shape_filter: pymunk.ShapeFilter) -> np.ndarray:
         ox, oy = origin
         out = np.full(len(angles), max_range)
         query = self.space.segment_query_first
         for k, a in enumerate(angles.tolist()):
             hit = query((ox, oy), (ox + max_range * math.cos(a), oy + max_range * math.sin(a)),
-                        0.0, LIDAR_FILTER)
-            if hit is not None and hit.shape.collision_type != EGO:
+                        0.0, shape_filter)
+            if hit is not None:
                 out[k] = hit.alpha * max_range
         return out
 

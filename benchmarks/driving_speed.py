@@ -1,0 +1,131 @@
+"""Steps per second of the driving world beside highway-env, random actions, same process.
+
+Measures ``sb3_cv_rl/Driving-v0`` (default observations: camera + lidar + state, 64 px, 10 cars),
+each sensor on its own, the 256-pixel book preset ``sb3_cv_rl/DrivingBook-v0``, and highway-env's
+``highway-fast-v0`` with ``LidarObservation`` and with ``GrayscaleObservation`` (128 x 64, 4
+frames). Every env is made with ``gymnasium.make`` (so with its usual wrappers), stepped with
+random actions from a fixed seed, and reset when an episode ends (resets are part of the time).
+Each figure is the median over ``--repeats`` runs.
+
+    python benchmarks/driving_speed.py            # about 2-3 minutes
+    python benchmarks/driving_speed.py --quick    # a rough look in under a minute
+    python benchmarks/driving_speed.py --profile  # cProfile of the default config instead
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+import warnings
+
+import gymnasium as gym
+import numpy as np
+
+import sb3_cv_rl  # noqa: F401  (registers the envs)
+
+parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+parser.add_argument("--steps", type=int, default=3000, help="steps per run of our envs")
+parser.add_argument("--highway-steps", type=int, default=150, help="steps per run of highway-env")
+parser.add_argument("--repeats", type=int, default=3, help="runs per env; the median is reported")
+parser.add_argument("--quick", action="store_true", help="fewer steps and repeats")
+parser.add_argument("--cpu", type=int, default=0, help="pin the process to this CPU core (-1: no pinning)")
+parser.add_argument("--profile", action="store_true", help="profile Driving-v0 (default) and print where the time goes")
+args = parser.parse_args()
+if args.quick:
+    args.steps, args.highway_steps, args.repeats = 1000, 60, 1
+if args.cpu >= 0 and hasattr(os, "sched_setaffinity"):
+    os.sched_setaffinity(0, {args.cpu})
+
+
+def steps_per_second(make, steps: int, seed: int = 0) -> float:
+    """Random-action steps per second of the env ``make()`` builds (resets included)."""
+    env = make()
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    actions = [env.action_space.sample() for _ in range(steps)]
+    start = time.perf_counter()
+    for action in actions:
+        _, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            env.reset()
+    elapsed = time.perf_counter() - start
+    env.close()
+    return steps / elapsed
+
+
+def ours(env_id: str = "sb3_cv_rl/Driving-v0", **kwargs):
+    return lambda: gym.make(env_id, **kwargs)
+
+
+def highway(observation: dict):
+    def make():
+        import highway_env
+
+        gym.register_envs(highway_env)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return gym.make("highway-fast-v0", config={"observation": observation})
+    return make
+
+
+CASES = [
+    ("Driving-v0 default (camera+lidar+state, 64 px)", ours(), "ours"),
+    ("Driving-v0 camera only", ours(observations=("camera",)), "ours"),
+    ("Driving-v0 lidar only", ours(observations=("lidar",)), "ours"),
+    ("Driving-v0 birdeye only", ours(observations=("birdeye",)), "ours"),
+    ("Driving-v0 lidar_scan only (240 beams)", ours(observations=("lidar_scan",)), "ours"),
+    ("Driving-v0 state only", ours(observations=("state",)), "ours"),
+    ("DrivingBook-v0 (book params, 256 px)", ours("sb3_cv_rl/DrivingBook-v0"), "ours"),
+    ("highway-fast-v0 LidarObservation", highway({"type": "LidarObservation"}), "highway"),
+    ("highway-fast-v0 GrayscaleObservation 128x64", highway({
+        "type": "GrayscaleObservation", "observation_shape": (128, 64), "stack_size": 4,
+        "weights": [0.2989, 0.5870, 0.1140], "scaling": 1.75}), "highway"),
+]
+
+
+def profile() -> None:
+    import cProfile
+    import pstats
+
+    env = gym.make("sb3_cv_rl/Driving-v0")
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    actions = [env.action_space.sample() for _ in range(args.steps)]
+
+    def run() -> None:
+        for action in actions:
+            _, _, terminated, truncated, _ = env.step(action)
+            if terminated or truncated:
+                env.reset()
+
+    profiler = cProfile.Profile()
+    profiler.runcall(run)
+    pstats.Stats(profiler).sort_stats("cumulative").print_stats(40)
+
+
+def main() -> None:
+    if args.profile:
+        profile()
+        return
+    results = []
+    for name, make, kind in CASES:
+        steps = args.steps if kind == "ours" else args.highway_steps
+        make()  # build once outside the timing (imports, map rasters)
+        runs = [steps_per_second(make, steps, seed=r) for r in range(args.repeats)]
+        results.append((name, statistics.median(runs), kind))
+        print(f"  measured {name}: {', '.join(f'{r:,.0f}' for r in runs)} steps/s", flush=True)
+    anchor = next(v for n, v, k in results if n.startswith("highway-fast-v0 Lidar"))
+    print()
+    print(f"| env (random actions, {'pinned to CPU ' + str(args.cpu) if args.cpu >= 0 else 'unpinned'}) "
+          "| steps/s (median) | x highway-fast-v0 Lidar |")
+    print("| --- | ---: | ---: |")
+    for name, value, _ in results:
+        print(f"| {name} | {value:,.0f} | {value / anchor:,.1f} |")
+    print(f"\nnumpy {np.__version__}, gymnasium {gym.__version__}; "
+          f"{args.steps} steps x {args.repeats} runs (highway-env: {args.highway_steps})")
+
+
+if __name__ == "__main__":
+    main()
