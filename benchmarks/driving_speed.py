@@ -20,6 +20,7 @@ import statistics
 import time
 import warnings
 
+import cv2
 import gymnasium as gym
 import numpy as np
 
@@ -35,6 +36,7 @@ parser.add_argument("--profile", action="store_true", help="profile Driving-v0 (
 args = parser.parse_args()
 if args.quick:
     args.steps, args.highway_steps, args.repeats = 1000, 60, 1
+cv2.setNumThreads(1)  # one core: OpenCV worker threads only cost time on 64-pixel images
 if args.cpu >= 0 and hasattr(os, "sched_setaffinity"):
     os.sched_setaffinity(0, {args.cpu})
 

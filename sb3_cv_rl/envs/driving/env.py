@@ -245,20 +245,26 @@ class DrivingEnv(gym.Env):
         self._vehicle_front = self._something_ahead()
 
     def _something_ahead(self) -> float:
-        """1.0 when a car or walker is in the route's lane at most 15 m ahead (centre to centre)."""
-        others = self._traffic.poses[:, :2]
+        """1.0 when a car or walker is in the route's lane at most 15 m ahead (centre to centre,
+        measured along the lane)."""
+        route, progress = self._route, self._progress
+        lanes, s = self._traffic.lane, self._traffic.s
         if self._walkers.count:
-            others = np.concatenate([others, self._walkers.xy])
-        if len(others) == 0:
+            walker_lanes, walker_s = self._walkers.obstacles()[:2]
+            lanes, s = np.concatenate([lanes, walker_lanes]), np.concatenate([s, walker_s])
+        if len(lanes) == 0:
             return 0.0
-        reach = VEHICLE_FRONT_DISTANCE + 2.0
-        near = others[np.abs(others[:, 0] - self._ego.x) + np.abs(others[:, 1] - self._ego.y) < 1.5 * reach]
-        if len(near) == 0:
-            return 0.0
-        s, lateral, _ = self._route.project(near, self._progress, self._progress + reach)
-        ahead = (s - self._progress > 0.0) & (s - self._progress <= VEHICLE_FRONT_DISTANCE)
-        in_lane = np.abs(lateral) < self._network.lane_width / 2
-        return 1.0 if np.any(ahead & in_lane) else 0.0
+        position = route.position_at(progress)
+        for p in range(position, min(position + 3, len(route.lanes))):
+            offset = route.lane_offsets[p]
+            if offset - progress > VEHICLE_FRONT_DISTANCE:
+                break
+            on_lane = lanes == route.lanes[p]
+            if on_lane.any():
+                ahead = s[on_lane] + (offset - progress)
+                if np.any((ahead > 0.0) & (ahead <= VEHICLE_FRONT_DISTANCE)):
+                    return 1.0
+        return 0.0
 
     def _make_scene(self) -> Scene:
         state = np.array([self._lateral, -self._delta_yaw, self._ego.speed, self._vehicle_front])

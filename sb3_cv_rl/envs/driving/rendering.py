@@ -71,6 +71,11 @@ class MapRaster:
         cv2.polylines(self.kerbs, kerbs, False, 255, max(1, int(round(0.25 / metres_per_pixel))),
                       cv2.LINE_8, SHIFT)
 
+        # what the LIDAR image starts from: kerbs (obstacle channel) and drivable ground
+        self.lidar = np.zeros(shape + (3,), np.uint8)
+        self.lidar[..., 0] = self.kerbs
+        self.lidar[..., 1] = self.drivable
+
         self.birdeye = np.zeros(shape + (3,), np.uint8)
         self.birdeye[self.drivable > 0] = BIRDEYE_ROAD
         cv2.fillPoly(self.birdeye, buildings, BIRDEYE_BUILDING, cv2.LINE_8, SHIFT)
@@ -194,7 +199,7 @@ class Dashcam:
         self._column_slopes = (np.arange(width) + 0.5 - self.cx) / self.focal
         self._columns = np.arange(width)
         self._rows = np.arange(height, dtype=np.float64)[:, None]
-        self._no_walls = np.full(width, np.inf)
+        self._below_haze = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, self.sky_rows], [0.0, 0.0, 1.0]])
         self._ground_from_pixel = np.array([[h, 0.0, h * (0.5 - self.cx)],
                                             [0.0, 0.0, self.focal * h],
                                             [0.0, 1.0, 0.5 - self.cy]])
@@ -209,67 +214,79 @@ class Dashcam:
         """The camera image (H, W, 3) uint8.
 
         :param walls: the buildings' walls.
-        :param corners: (K, 4, 2) footprints of the moving things with height (cars, walkers).
+        :param corners: (K, 4, 2) footprints of the moving things with height (cars, walkers),
+            corners clockwise as :func:`~sb3_cv_rl.envs.driving.world.box_corners` gives them.
         :param heights: (K,) their heights [m]; ``colours``: (K, 3) their RGB colours.
         """
         cx, cy, fx, fy, rx, ry = pose = self.pose(*ego)
         world_from_ground = np.array([[rx, fx, cx], [ry, fy, cy], [0.0, 0.0, 1.0]])
         matrix = raster.raster_from_world() @ world_from_ground @ self._ground_from_pixel
-        image = cv2.warpPerspective(raster.ground, matrix, (self.width, self.height),
-                                    flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                                    borderMode=cv2.BORDER_CONSTANT, borderValue=GROUND_GRASS)
-        image[: self.sky_rows] = self.sky[: self.sky_rows]
+        image = self.sky.copy()
+        rows = self.height - self.sky_rows  # only the ground nearer than ``far`` is warped
+        if rows > 0:
+            cv2.warpPerspective(raster.ground, matrix @ self._below_haze, (self.width, rows),
+                                dst=image[self.sky_rows:], flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                                borderMode=cv2.BORDER_CONSTANT, borderValue=GROUND_GRASS)
         index = walls.near(cx, cy)
-        faces = [(walls.ends[index], walls.normal[index], walls.height[index],
-                  walls.colour[index], walls.box[index])]
+        ends, normal, offset = walls.ends[index], walls.normal[index], walls.offset[index]
+        height, colour, box = walls.height[index], walls.colour[index], walls.box[index]
         movers = None
         if len(corners):
             dx, dy = corners[:, 0, 0] - cx, corners[:, 0, 1] - cy
-            ahead = dx * fx + dy * fy
-            near = np.flatnonzero((ahead > -6.0) & (np.abs(dx) + np.abs(dy) < self.mover_reach))
+            near = np.flatnonzero((dx * fx + dy * fy > -6.0)
+                                  & (np.abs(dx) + np.abs(dy) < self.mover_reach))
             if len(near):
-                faces.append(_box_faces(corners[near], heights[near], colours[near], near))
                 movers = (corners, heights, colours)
-        self._draw_faces(image, pose, faces, movers)
+                m_ends, m_normal, m_offset, m_height, m_colour = _box_faces(
+                    corners[near], heights[near], colours[near])
+                ends = np.concatenate([ends, m_ends])
+                normal = np.concatenate([normal, m_normal])
+                offset = np.concatenate([offset, m_offset])
+                height = np.concatenate([height, m_height])
+                colour = np.concatenate([colour, m_colour])
+                box = np.concatenate([box, np.repeat(-1 - near, 4)])
+        self._draw_faces(image, pose, ends, normal, offset, height, colour, box, movers)
         return image
 
-    def _draw_faces(self, image: np.ndarray, pose: tuple[float, ...], groups: list[tuple],
+    def _draw_faces(self, image: np.ndarray, pose: tuple[float, ...], ends: np.ndarray,
+                    normal: np.ndarray, offset: np.ndarray, height: np.ndarray,
+                    colour: np.ndarray, box: np.ndarray,
                     movers: tuple[np.ndarray, np.ndarray, np.ndarray] | None) -> None:
-        """Extrude ground segments into vertical faces and paint them far to near (by box)."""
+        """Extrude ground segments (S, 4) into vertical faces of ``height`` and paint the ones
+        facing the camera far to near, box by box (buildings: box >= 0, movers: -1 - index)."""
         cx, cy, fx, fy, rx, ry = pose
-        ends = np.concatenate([g[0] for g in groups])
-        normal = np.concatenate([g[1] for g in groups])
-        ex0, ey0, ex1, ey1 = ends[:, 0] - cx, ends[:, 1] - cy, ends[:, 2] - cx, ends[:, 3] - cy
-        z0, z1 = ex0 * fx + ey0 * fy, ex1 * fx + ey1 * fy
-        x0, x1 = ex0 * rx + ey0 * ry, ex1 * rx + ey1 * ry
+        facing = normal @ (cx, cy) > offset  # the camera is on the outer side of the face
+        rel = ends.reshape(-1, 2) - (cx, cy)
+        cam = rel @ ((fx, rx), (fy, ry))  # (2S, 2): depth and rightward offset of each end
+        z, x = cam[:, 0].reshape(-1, 2), cam[:, 1].reshape(-1, 2)
         slope = self.width / 2 / self.focal + 0.05
-        keep = normal[:, 0] * (ex0 + ex1) + normal[:, 1] * (ey0 + ey1) < 0  # facing the camera
-        keep &= ((z0 > self.near) | (z1 > self.near)) & ((z0 < self.far) | (z1 < self.far))
-        keep &= ~((x0 > slope * z0) & (x1 > slope * z1)) & ~((x0 < -slope * z0) & (x1 < -slope * z1))
+        right, left = x > slope * z, x < -slope * z
+        keep = facing & (z.max(axis=1) > self.near) & (z.min(axis=1) < self.far)
+        keep &= ~(right[:, 0] & right[:, 1]) & ~(left[:, 0] & left[:, 1])
         if not keep.any():
             return
-        z0, z1, x0, x1 = z0[keep], z1[keep], x0[keep], x1[keep]
-        height = np.concatenate([g[2] for g in groups])[keep]
-        colour = np.concatenate([g[3] for g in groups])[keep]
-        box = np.concatenate([g[4] for g in groups])[keep]
+        z, x, height, box = z[keep], x[keep], height[keep], box[keep]
+        colours = colour[keep].tolist()
         # clip to the near plane
+        z0, z1, x0, x1 = z[:, 0], z[:, 1], x[:, 0], x[:, 1]
         with np.errstate(divide="ignore", invalid="ignore"):
             t0 = np.where(z0 < self.near, (self.near - z0) / (z1 - z0), 0.0)
             t1 = np.where(z1 < self.near, (self.near - z1) / (z0 - z1), 0.0)
         x0, z0, x1, z1 = x0 + t0 * (x1 - x0), z0 + t0 * (z1 - z0), x1 + t1 * (x0 - x1), z1 + t1 * (z0 - z1)
-        f, h0 = self.focal, self.mount_height
-        u0, u1 = self.cx - 0.5 + f * x0 / z0, self.cx - 0.5 + f * x1 / z1
-        b0, b1 = self.cy - 0.5 + f * h0 / z0, self.cy - 0.5 + f * h0 / z1
-        top0, top1 = self.cy - 0.5 + f * (h0 - height) / z0, self.cy - 0.5 + f * (h0 - height) / z1
-        quads = np.stack([u0, b0, u1, b1, u1, top1, u0, top0], axis=1).reshape(-1, 4, 2)
-        quads = np.round(np.clip(quads, -4096, 4096) * SCALE).astype(np.int32)
-        # far boxes first; a box's faces together, then its top (when seen from above)
+        f, h0, u_c, v_c = self.focal, self.mount_height, self.cx - 0.5, self.cy - 0.5
+        w0, w1 = f / z0, f / z1
+        u0, u1 = u_c + x0 * w0, u_c + x1 * w1
+        quads = np.stack([u0, v_c + h0 * w0, u1, v_c + h0 * w1,
+                          u1, v_c + (h0 - height) * w1, u0, v_c + (h0 - height) * w0], axis=1)
+        quads = np.round(np.clip(quads, -4096.0, 4096.0) * SCALE).astype(np.int32).reshape(-1, 4, 2)
+        # far boxes first, each box's faces together
         distance = np.minimum(z0 * z0 + x0 * x0, z1 * z1 + x1 * x1)
-        order = np.lexsort((np.arange(len(box)), -_box_min(box, distance)))
-        colours = colour.tolist()
+        first = box.min()
+        nearest = np.full(box.max() - first + 1, np.inf)
+        np.minimum.at(nearest, box - first, distance)
+        order = np.lexsort((box, -nearest[box - first])).tolist()
         boxes = box.tolist()
         last = len(order) - 1
-        order = order.tolist()
         for n, k in enumerate(order):
             cv2.fillPoly(image, [quads[k]], colours[k], cv2.LINE_8, SHIFT)
             b = boxes[k]
@@ -293,28 +310,20 @@ class Dashcam:
         cv2.fillPoly(image, [np.round(pts * SCALE).astype(np.int32)], colour, cv2.LINE_8, SHIFT)
 
 
-def _box_min(box: np.ndarray, distance: np.ndarray) -> np.ndarray:
-    """For each face, the smallest distance of any kept face of the same box."""
-    unique, inverse = np.unique(box, return_inverse=True)
-    smallest = np.full(len(unique), np.inf)
-    np.minimum.at(smallest, inverse, distance)
-    return smallest[inverse]
+_MOVER_SHADE = np.array([1.0, 0.75, 0.9, 0.75])  # front, right side, back, left side
 
 
-def _box_faces(corners: np.ndarray, heights: np.ndarray, colours: np.ndarray, ids: np.ndarray
-               ) -> tuple:
-    """Faces (as for walls) of boxes (K, 4, 2), shaded by their direction; box ids are -1 - id."""
+def _box_faces(corners: np.ndarray, heights: np.ndarray, colours: np.ndarray) -> tuple:
+    """Faces of clockwise boxes (K, 4, 2) as wall segments: ends (4K, 4), outward normals,
+    their offsets (normal . point on the face), heights and shaded colours."""
     nxt = corners[:, _NEXT]
     ends = np.concatenate([corners, nxt], axis=2).reshape(-1, 4)
     edge = (nxt - corners).reshape(-1, 2)
-    area = np.sum(corners[..., 0] * nxt[..., 1] - nxt[..., 0] * corners[..., 1], axis=1)
-    sign = np.repeat(np.where(area > 0, 1.0, -1.0), 4)
-    length = np.maximum(np.hypot(edge[:, 0], edge[:, 1]), 1e-9)
-    normal = np.stack([sign * edge[:, 1], -sign * edge[:, 0]], axis=1) / length[:, None]
-    box = np.repeat(-1 - ids, 4)
-    shade = np.tile([1.0, 0.75, 0.9, 0.75], len(corners))  # front, sides, back
-    colour = (np.repeat(colours, 4, axis=0) * shade[:, None]).astype(np.uint8)
-    return ends, normal, np.repeat(heights, 4), colour, box
+    length = np.maximum(np.hypot(edge[:, 0], edge[:, 1]), 1e-9)[:, None]
+    normal = np.stack([-edge[:, 1], edge[:, 0]], axis=1) / length  # clockwise: outward is left
+    offset = np.sum(normal * ends[:, :2], axis=1)
+    colour = (colours[:, None, :] * _MOVER_SHADE[None, :, None]).reshape(-1, 3).astype(np.uint8)
+    return ends, normal, offset, np.repeat(heights, 4), colour
 
 
 _NEXT = [1, 2, 3, 0]  # the next corner of a box
@@ -330,7 +339,7 @@ class Walls:
 
     CELL = 20.0  # [m]
 
-    def __init__(self, network: RoadNetwork, reach: float = 60.0) -> None:
+    def __init__(self, network: RoadNetwork, reach: float = 50.0) -> None:
         boxes = np.array(network.buildings).reshape(-1, 4, 2)
         ends = np.stack([boxes, boxes[:, _NEXT]], axis=2).reshape(-1, 2, 2)
         self.ends = ends.reshape(-1, 4)
@@ -343,6 +352,7 @@ class Walls:
         shade = 0.62 + 0.38 * np.abs(self.normal[:, 1])  # north and south faces lighter
         self.colour = (np.array(BUILDING_COLOUR)[None, :] * shade[:, None]).astype(np.uint8)
         self.box = np.repeat(np.arange(len(boxes)), 4)  # the building of each wall
+        self.offset = np.sum(self.normal * self.ends[:, :2], axis=1)  # normal . point on the wall
         x0, y0, x1, y1 = network.bounds
         self.x0, self.y0 = x0, y0
         self.nx = int(math.ceil((x1 - x0) / self.CELL))

@@ -49,6 +49,9 @@ class Route:
         self.position_of_point = np.concatenate(position).astype(np.int64)  # index in ``lanes``
         steps = np.hypot(*np.diff(self.points, axis=0).T)
         self.s = np.concatenate([[0.0], np.cumsum(steps)])
+        # route progress at s = 0 of each of its lanes (the first lane starts before the route)
+        first = np.searchsorted(self.position_of_point, np.arange(len(lanes)))
+        self.lane_offsets: list[float] = (self.s[first] - self.lane_s_of_point[first]).tolist()
         # per segment, for fast projections of one point
         self._s_list = self.s.tolist()
         self._ax, self._ay = self.points[:-1, 0].copy(), self.points[:-1, 1].copy()
@@ -130,12 +133,16 @@ class Route:
 
     def lane_at(self, s: float) -> tuple[int, float, int]:
         """(lane, s along that lane, the route's lane before it or -1) at route progress ``s``."""
-        i = min(max(int(np.searchsorted(self.s, s, side="right")) - 1, 0), len(self.s) - 2)
-        position = int(self.position_of_point[i + 1])
+        position = self.position_at(s)
         lane = self.lanes[position]
-        lane_s = float(self.lane_s_of_point[i + 1] - (self.s[i + 1] - s))
+        lane_s = s - self.lane_offsets[position]
         previous = self.lanes[position - 1] if position > 0 else -1
         return lane, min(max(lane_s, 0.0), self.network.lanes[lane].length), previous
+
+    def position_at(self, s: float) -> int:
+        """Index in :attr:`lanes` of the lane at route progress ``s``."""
+        i = min(max(bisect.bisect_right(self._s_list, s) - 1, 0), len(self._s_list) - 2)
+        return int(self.position_of_point[i + 1])
 
 
 def heading_error(ego_heading: float, lane_heading: float) -> float:

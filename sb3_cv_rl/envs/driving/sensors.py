@@ -194,22 +194,24 @@ class LidarSensor(ImageSensor):
         seen = np.zeros((size, size), np.uint8)
         polygon = np.round(np.stack([cols, rows], axis=1) * SCALE).astype(np.int32)
         cv2.fillPoly(seen, [polygon], 255, cv2.LINE_8, SHIFT)
-        ground = cv2.bitwise_and(
-            window.from_raster(scene.raster, scene.raster.drivable, cv2.INTER_NEAREST), seen)
-        # kerbs are low: the rays pass over them, and show them where they reach
-        obstacles = cv2.bitwise_and(
-            window.from_raster(scene.raster, scene.raster.kerbs, cv2.INTER_NEAREST), seen)
+        # the kerbs and drivable ground the rays reach (kerbs are low: the rays pass over them)
+        static = window.from_raster(scene.raster, scene.raster.lidar, cv2.INTER_NEAREST)
+        image = cv2.bitwise_and(static, static, mask=seen)
         hit = distance < self.max_range
         c, r = np.round(cols[hit]).astype(np.int64), np.round(rows[hit]).astype(np.int64)
         inside = (c >= 0) & (c < size) & (r >= 0) & (r < size)
-        obstacles[r[inside], c[inside]] = 255
-        if self._dot is not None:
-            obstacles = cv2.dilate(obstacles, self._dot)
-        route = np.zeros((size, size), np.uint8)
+        if self._dot is None:
+            image[r[inside], c[inside], 0] = 255
+        else:
+            obstacles = np.zeros((size, size), np.uint8)
+            obstacles[r[inside], c[inside]] = 255
+            image[..., 0] |= cv2.dilate(obstacles, self._dot)
         if self.config.display_route:
+            route = np.zeros((size, size), np.uint8)
             cv2.polylines(route, [scene.route_pixels()], False, 255, self.route_width,
                           cv2.LINE_8, SHIFT)
-        return cv2.merge([obstacles, ground, route])
+            image[..., 2] = route
+        return image
 
 
 class BirdeyeSensor(ImageSensor):
