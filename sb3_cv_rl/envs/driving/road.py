@@ -351,7 +351,8 @@ def _densify(points: np.ndarray, step: float = 0.5) -> np.ndarray:
 @functools.lru_cache(maxsize=None)
 def grid_town() -> RoadNetwork:
     """The default town (what ``Town03`` means here): a 4 x 4 grid of two-lane roads, 70 m blocks,
-    4-way and T intersections, curved corners; about 270 m across with its buildings."""
+    4-way and T intersections (kerb corners of 5.5 m radius), curved corners; about 270 m across
+    with its buildings."""
     spacing, n = 70.0, 4
     nodes = np.array([[i * spacing, j * spacing] for j in range(n) for i in range(n)])
     edges = []
@@ -363,7 +364,7 @@ def grid_town() -> RoadNetwork:
             if j + 1 < n:
                 edges.append((k, k + n))
     corners = {0, n - 1, n * (n - 1), n * n - 1}
-    cut = np.array([16.0 if k in corners else 7.0 for k in range(len(nodes))])
+    cut = np.array([16.0 if k in corners else 9.0 for k in range(len(nodes))])
     return RoadNetwork(nodes, edges, cut, name="grid")
 
 
