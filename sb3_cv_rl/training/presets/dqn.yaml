@@ -37,3 +37,20 @@ CartPole-v1:
   exploration_final_eps: 0.04
   policy_kwargs:
     net_arch: [256, 256]
+
+# The driving world: replay memory holds two 64x64x3 images per observation and SB3 keeps
+# obs and next_obs, about 49 KB a transition, so 30,000 transitions take about 1.5 GB.
+sb3_cv_rl/Driving-v0:
+  n_timesteps: 100000
+  policy: MultiInputPolicy
+  buffer_size: 30000
+  learning_starts: 1000
+  exploration_fraction: 0.2
+
+# 256-pixel sensors: about 790 KB a transition, so 5,000 transitions take about 3.9 GB.
+sb3_cv_rl/DrivingBook-v0:
+  n_timesteps: 100000
+  policy: MultiInputPolicy
+  buffer_size: 5000
+  learning_starts: 1000
+  exploration_fraction: 0.2
