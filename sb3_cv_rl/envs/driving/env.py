@@ -129,6 +129,8 @@ class DrivingEnv(gym.Env):
         self._window: Window | None = None
         self._last_scene: Scene | None = None
         self._observation: dict[str, np.ndarray] = {}
+        # the ego as an obstacle on its lane, for the traffic: lane, s, speed, length
+        self._ego_obstacle = (np.zeros(1, np.int64), np.zeros(1), np.zeros(1), np.full(1, CAR_LENGTH))
 
     # ------------------------------------------------------------------ episodes
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -179,8 +181,8 @@ class DrivingEnv(gym.Env):
         ego.acceleration, ego.steer = acceleration, steer
 
         lane, lane_s, previous = self._route.lane_at(self._progress)
-        ego_obstacle = (np.array([lane]), np.array([lane_s]), np.array([ego.speed]),
-                        np.array([CAR_LENGTH]))
+        ego_obstacle = self._ego_obstacle
+        ego_obstacle[0][0], ego_obstacle[1][0], ego_obstacle[2][0] = lane, lane_s, ego.speed
         obstacles = ego_obstacle
         if self._walkers.count:
             walker_obstacles = self._walkers.obstacles()
@@ -202,8 +204,7 @@ class DrivingEnv(gym.Env):
         self._measure_lane()
 
         lateral = self._lateral
-        direction = np.array([math.cos(self._lane_heading), math.sin(self._lane_heading)])
-        lspeed_lon = float(np.dot(ego.velocity_vector, direction))
+        lspeed_lon = ego.speed * math.cos(ego.heading - self._lane_heading)
         rewards = {
             "r_collision": -1.0 if self._collision else 0.0,
             "lspeed_lon": lspeed_lon,

@@ -148,17 +148,20 @@ class EgoWindow:
         self.right = (math.sin(heading), -math.cos(heading))
         self.ego_col = self.half / self.mpp - 0.5  # where the ego's centre is
         self.ego_row = self.ahead / self.mpp - 0.5
+        # world (x, y) -> (col, row): col grows to the car's right, row backwards
+        (fx, fy), (rx, ry) = self.forward, self.right
+        k = 1.0 / self.mpp
+        self._matrix = np.array([[rx * k, -fx * k], [ry * k, -fy * k]])
+        self._offset = np.array([self.ego_col, self.ego_row]) - np.array([x, y]) @ self._matrix
+        self._fixed_matrix, self._fixed_offset = self._matrix * SCALE, self._offset * SCALE
 
     def to_pixels(self, points: np.ndarray) -> np.ndarray:
         """World points (..., 2) as float window pixel coordinates (col, row)."""
-        dx, dy = points[..., 0] - self.x, points[..., 1] - self.y
-        col = (dx * self.right[0] + dy * self.right[1] + self.half) / self.mpp - 0.5
-        row = (self.ahead - dx * self.forward[0] - dy * self.forward[1]) / self.mpp - 0.5
-        return np.stack([col, row], axis=-1)
+        return points @ self._matrix + self._offset
 
     def fixed(self, points: np.ndarray) -> np.ndarray:
         """World points as fixed-point pixel coordinates for cv2 drawing with ``SHIFT``."""
-        return np.round(self.to_pixels(points) * SCALE).astype(np.int32)
+        return (points @ self._fixed_matrix + self._fixed_offset).round().astype(np.int32)
 
     def from_raster(self, raster: MapRaster, image: np.ndarray, interpolation: int) -> np.ndarray:
         """This window cut out of a raster-aligned ``image`` with one ``cv2.warpAffine``."""
@@ -227,9 +230,7 @@ class Dashcam:
             cv2.warpPerspective(raster.ground, matrix @ self._below_haze, (self.width, rows),
                                 dst=image[self.sky_rows:], flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                                 borderMode=cv2.BORDER_CONSTANT, borderValue=GROUND_GRASS)
-        index = walls.near(cx, cy)
-        ends, normal, offset = walls.ends[index], walls.normal[index], walls.offset[index]
-        height, colour, box = walls.height[index], walls.colour[index], walls.box[index]
+        faces = walls.near(cx, cy)
         movers = None
         if len(corners):
             dx, dy = corners[:, 0, 0] - cx, corners[:, 0, 1] - cy
@@ -237,48 +238,46 @@ class Dashcam:
                                   & (np.abs(dx) + np.abs(dy) < self.mover_reach))
             if len(near):
                 movers = (corners, heights, colours)
-                m_ends, m_normal, m_offset, m_height, m_colour = _box_faces(
-                    corners[near], heights[near], colours[near])
-                ends = np.concatenate([ends, m_ends])
-                normal = np.concatenate([normal, m_normal])
-                offset = np.concatenate([offset, m_offset])
-                height = np.concatenate([height, m_height])
-                colour = np.concatenate([colour, m_colour])
-                box = np.concatenate([box, np.repeat(-1 - near, 4)])
-        self._draw_faces(image, pose, ends, normal, offset, height, colour, box, movers)
+                faces = np.concatenate([faces, _box_faces(corners[near], heights[near],
+                                                          colours[near], near)])
+        if len(faces):
+            self._draw_faces(image, pose, faces, movers)
         return image
 
-    def _draw_faces(self, image: np.ndarray, pose: tuple[float, ...], ends: np.ndarray,
-                    normal: np.ndarray, offset: np.ndarray, height: np.ndarray,
-                    colour: np.ndarray, box: np.ndarray,
+    def _draw_faces(self, image: np.ndarray, pose: tuple[float, ...], faces: np.ndarray,
                     movers: tuple[np.ndarray, np.ndarray, np.ndarray] | None) -> None:
-        """Extrude ground segments (S, 4) into vertical faces of ``height`` and paint the ones
-        facing the camera far to near, box by box (buildings: box >= 0, movers: -1 - index)."""
+        """Extrude ground segments into vertical faces and paint the ones facing the camera
+        far to near, box by box. ``faces`` has the layout of :attr:`Walls.table`; box ids are
+        building indices, or -1 - index for movers."""
         cx, cy, fx, fy, rx, ry = pose
-        facing = normal @ (cx, cy) > offset  # the camera is on the outer side of the face
-        rel = ends.reshape(-1, 2) - (cx, cy)
-        cam = rel @ ((fx, rx), (fy, ry))  # (2S, 2): depth and rightward offset of each end
-        z, x = cam[:, 0].reshape(-1, 2), cam[:, 1].reshape(-1, 2)
+        facing = faces[:, 4:6] @ (cx, cy) > faces[:, 6]  # the camera is outside the face
+        cam = (faces[:, :4].reshape(-1, 2) - (cx, cy)) @ ((fx, rx), (fy, ry))
+        z, x = cam[:, 0].reshape(-1, 2), cam[:, 1].reshape(-1, 2)  # depth, offset to the right
         slope = self.width / 2 / self.focal + 0.05
-        right, left = x > slope * z, x < -slope * z
+        bound = slope * z
         keep = facing & (z.max(axis=1) > self.near) & (z.min(axis=1) < self.far)
-        keep &= ~(right[:, 0] & right[:, 1]) & ~(left[:, 0] & left[:, 1])
+        keep &= ~(x > bound).all(axis=1) & ~(x < -bound).all(axis=1)
         if not keep.any():
             return
-        z, x, height, box = z[keep], x[keep], height[keep], box[keep]
-        colours = colour[keep].tolist()
+        z, x, faces = z[keep], x[keep], faces[keep]
+        height = faces[:, 7]
+        box = faces[:, 8].astype(np.int64)
+        colours = faces[:, 9:12].astype(np.uint8).tolist()
         # clip to the near plane
         z0, z1, x0, x1 = z[:, 0], z[:, 1], x[:, 0], x[:, 1]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t0 = np.where(z0 < self.near, (self.near - z0) / (z1 - z0), 0.0)
-            t1 = np.where(z1 < self.near, (self.near - z1) / (z0 - z1), 0.0)
-        x0, z0, x1, z1 = x0 + t0 * (x1 - x0), z0 + t0 * (z1 - z0), x1 + t1 * (x0 - x1), z1 + t1 * (z0 - z1)
+        if (z < self.near).any():
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t0 = np.where(z0 < self.near, (self.near - z0) / (z1 - z0), 0.0)
+                t1 = np.where(z1 < self.near, (self.near - z1) / (z0 - z1), 0.0)
+            x0, z0, x1, z1 = (x0 + t0 * (x1 - x0), z0 + t0 * (z1 - z0),
+                              x1 + t1 * (x0 - x1), z1 + t1 * (z0 - z1))
         f, h0, u_c, v_c = self.focal, self.mount_height, self.cx - 0.5, self.cy - 0.5
         w0, w1 = f / z0, f / z1
         u0, u1 = u_c + x0 * w0, u_c + x1 * w1
         quads = np.stack([u0, v_c + h0 * w0, u1, v_c + h0 * w1,
                           u1, v_c + (h0 - height) * w1, u0, v_c + (h0 - height) * w0], axis=1)
-        quads = np.round(np.clip(quads, -4096.0, 4096.0) * SCALE).astype(np.int32).reshape(-1, 4, 2)
+        np.clip(quads, -4096.0, 4096.0, out=quads)
+        quads = (quads * SCALE).round().astype(np.int32).reshape(-1, 4, 2)
         # far boxes first, each box's faces together
         distance = np.minimum(z0 * z0 + x0 * x0, z1 * z1 + x1 * x1)
         first = box.min()
@@ -313,17 +312,20 @@ class Dashcam:
 _MOVER_SHADE = np.array([1.0, 0.75, 0.9, 0.75])  # front, right side, back, left side
 
 
-def _box_faces(corners: np.ndarray, heights: np.ndarray, colours: np.ndarray) -> tuple:
-    """Faces of clockwise boxes (K, 4, 2) as wall segments: ends (4K, 4), outward normals,
-    their offsets (normal . point on the face), heights and shaded colours."""
+def _box_faces(corners: np.ndarray, heights: np.ndarray, colours: np.ndarray, ids: np.ndarray
+               ) -> np.ndarray:
+    """Faces of clockwise boxes (K, 4, 2) as rows of :attr:`Walls.table` (box ids -1 - ids)."""
     nxt = corners[:, _NEXT]
-    ends = np.concatenate([corners, nxt], axis=2).reshape(-1, 4)
-    edge = (nxt - corners).reshape(-1, 2)
-    length = np.maximum(np.hypot(edge[:, 0], edge[:, 1]), 1e-9)[:, None]
-    normal = np.stack([-edge[:, 1], edge[:, 0]], axis=1) / length  # clockwise: outward is left
-    offset = np.sum(normal * ends[:, :2], axis=1)
-    colour = (colours[:, None, :] * _MOVER_SHADE[None, :, None]).reshape(-1, 3).astype(np.uint8)
-    return ends, normal, offset, np.repeat(heights, 4), colour
+    out = np.empty((4 * len(corners), 12))
+    out[:, :4] = np.concatenate([corners, nxt], axis=2).reshape(-1, 4)
+    ex, ey = out[:, 2] - out[:, 0], out[:, 3] - out[:, 1]
+    length = np.maximum(np.hypot(ex, ey), 1e-9)
+    out[:, 4], out[:, 5] = -ey / length, ex / length  # clockwise: outward is to the left
+    out[:, 6] = out[:, 4] * out[:, 0] + out[:, 5] * out[:, 1]
+    out[:, 7] = np.repeat(heights, 4)
+    out[:, 8] = np.repeat(-1 - ids, 4)
+    out[:, 9:12] = (colours[:, None, :] * _MOVER_SHADE[None, :, None]).reshape(-1, 3)
+    return out
 
 
 _NEXT = [1, 2, 3, 0]  # the next corner of a box
@@ -361,10 +363,13 @@ class Walls:
                                        y0 + (np.arange(self.ny) + 0.5) * self.CELL), axis=-1)
         distance = point_segment_distance(centres.reshape(-1, 2), self.ends)
         limit = reach + self.CELL / math.sqrt(2)
-        self.cells = [np.flatnonzero(row <= limit) for row in distance]
+        # one row per wall: x0 y0 x1 y1, outward normal, normal . point, height, box, colour
+        self.table = np.concatenate([self.ends, self.normal, self.offset[:, None], self.height[:, None],
+                                     self.box[:, None], self.colour], axis=1)
+        self.cells = [self.table[row <= limit] for row in distance]
 
     def near(self, x: float, y: float) -> np.ndarray:
-        """Indices of the walls that can be within ``reach`` of (x, y)."""
+        """The rows of :attr:`table` (walls) that can be within ``reach`` of (x, y)."""
         i = min(max(int((x - self.x0) // self.CELL), 0), self.nx - 1)
         j = min(max(int((y - self.y0) // self.CELL), 0), self.ny - 1)
         return self.cells[j * self.nx + i]

@@ -58,6 +58,7 @@ class Route:
         self._ex, self._ey = np.diff(self.points[:, 0]), np.diff(self.points[:, 1])
         self._inv_len2 = 1.0 / np.maximum(self._ex**2 + self._ey**2, 1e-12)
         self._inv_step = 1.0 / np.maximum(steps, 1e-12)
+        self._step_vectors = np.diff(self.points, axis=0)
 
     @classmethod
     def plan(cls, network: RoadNetwork, lane: int, s: float, length: float,
@@ -124,10 +125,9 @@ class Route:
         """(count, 3) x, y, heading of waypoints every ``spacing`` metres ahead of progress ``s``."""
         ahead = np.minimum(s + spacing * np.arange(1, count + 1), self.s[-1])
         i = np.minimum(np.searchsorted(self.s, ahead, side="right") - 1, len(self.s) - 2)
-        t = (ahead - self.s[i]) * self._inv_step[i]
+        t = ((ahead - self.s[i]) * self._inv_step[i])[:, None]
         out = np.empty((count, 3))
-        out[:, 0] = self._ax[i] + t * self._ex[i]
-        out[:, 1] = self._ay[i] + t * self._ey[i]
+        out[:, :2] = self.points[i] + t * self._step_vectors[i]
         out[:, 2] = self.headings[i]
         return out
 

@@ -102,7 +102,9 @@ class Scene:
 
     def route_pixels(self) -> np.ndarray:
         """The route from the ego through the waypoints, as fixed-point window coordinates."""
-        points = np.concatenate([np.array([self.ego[:2]]), self.waypoints[:, :2]])
+        points = np.empty((len(self.waypoints) + 1, 2))
+        points[0] = self.ego[:2]
+        points[1:] = self.waypoints[:, :2]
         return self.window.fixed(points)
 
 

@@ -82,6 +82,8 @@ class Traffic:
         self.next_lane = np.zeros(count, dtype=np.int64)  # the connector chosen at the lane's end
         self.reserved = np.full(count, -1, dtype=np.int64)  # connector held, -1 none
         self._lengths = np.full(count, CAR_LENGTH)
+        self._holding = False  # whether any car holds a reservation
+        self._on_road = ~network.is_connector
         self.poses = np.zeros((count, 3))
 
     # ------------------------------------------------------------------ episodes
@@ -104,6 +106,7 @@ class Traffic:
             self.speed[i] = self.desired_speed[i] * rng.uniform(0.0, 0.5)
             self.next_lane[i] = self._choose(lane, rng)
         self.reserved[:] = -1
+        self._holding = False
         self._update_poses()
 
     def _choose(self, lane: int, rng: np.random.Generator) -> int:
@@ -150,11 +153,11 @@ class Traffic:
         leader_speed = np.concatenate((speed, obstacles[2]))[leader]
 
         # right of way: the first car of a lane near its end asks for its connector
-        self._release()
-        on_road = ~net.is_connector[lane]
-        commit = np.maximum(12.0, speed * speed * (0.5 / IDM_COMFORT_BRAKING) + 8.0)
+        if self._holding:
+            self._release()
+        on_road = self._on_road[lane]
         unreserved = on_road & (self.reserved < 0)
-        asking = unreserved & (remaining < commit)
+        asking = unreserved & (remaining < np.maximum(12.0, speed * speed * (0.5 / IDM_COMFORT_BRAKING) + 8.0))
         if asking.any():
             held = set(self.reserved[self.reserved >= 0].tolist()) | held_by_others
             first_in_lane = ~np.any(same[:, : self.count] & (along[:, : self.count] > 0.0), axis=1)
@@ -163,16 +166,18 @@ class Traffic:
                 if not (net.conflicts[wanted] & held):
                     self.reserved[i] = wanted
                     held.add(wanted)
+                    self._holding = True
             unreserved = on_road & (self.reserved < 0)
         stop_gap = remaining - (0.5 * CAR_LENGTH + STOP_LINE)
         wait_here = unreserved & (stop_gap < gap)
-        gap = np.where(wait_here, stop_gap, gap)
-        leader_speed = np.where(wait_here, 0.0, leader_speed)
+        if wait_here.any():
+            gap = np.where(wait_here, stop_gap, gap)
+            leader_speed = np.where(wait_here, 0.0, leader_speed)
 
         # slow down for curves: this lane's comfortable speed, and the next's when near it
-        desired = np.minimum(self.desired_speed, net.speed_limits[lane])
-        desired = np.where(remaining < 25.0, np.minimum(desired, net.speed_limits[self.next_lane]),
-                           desired)
+        limit = net.speed_limits[lane]
+        limit = np.where(remaining < 25.0, np.minimum(limit, net.speed_limits[self.next_lane]), limit)
+        desired = np.minimum(self.desired_speed, limit)
         acceleration = idm_acceleration(speed, desired, gap, leader_speed)
         new_speed = np.maximum(speed + acceleration * dt, 0.0)
         self.s = s + (0.5 * dt) * (speed + new_speed)
@@ -198,6 +203,7 @@ class Traffic:
         """A car gives its reservation back once it is clear of the intersection."""
         net = self.network
         held = self.reserved >= 0
+        self._holding = bool(held.any())
         approach = np.where(held, net.connector_entry[np.maximum(self.reserved, 0)], -2)
         clear = held & ~net.is_connector[self.lane] & (self.lane != approach)
         clear &= self.s > 0.5 * CAR_LENGTH + 1.0
