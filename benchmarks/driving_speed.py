@@ -76,6 +76,7 @@ CASES = [
     ("Driving-v0 default (camera+lidar+state, 64 px)", ours(), "ours"),
     ("Driving-v0 camera only", ours(observations=("camera",)), "ours"),
     ("Driving-v0 lidar only", ours(observations=("lidar",)), "ours"),
+    ("Driving-v0 lidar only, lidar_backend=pymunk", ours(observations=("lidar",), lidar_backend="pymunk"), "ours"),
     ("Driving-v0 birdeye only", ours(observations=("birdeye",)), "ours"),
     ("Driving-v0 lidar_scan only (240 beams)", ours(observations=("lidar_scan",)), "ours"),
     ("Driving-v0 state only", ours(observations=("state",)), "ours"),

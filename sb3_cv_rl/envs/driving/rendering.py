@@ -37,6 +37,7 @@ GROUND_KERB = (205, 205, 200)
 GROUND_CENTRE_LINE = (235, 205, 70)
 GROUND_BUILDING = (105, 98, 92)
 SKY_TOP, SKY_HORIZON = (92, 150, 215), (200, 220, 235)
+LIDAR_GROUND, LIDAR_KERB = 1, 2  # flags of MapRaster.lidar
 VEHICLE_COLOURS = ((200, 40, 40), (40, 90, 200), (230, 230, 230), (40, 40, 40), (220, 170, 30),
                    (120, 120, 130), (30, 140, 80), (150, 60, 160))
 WALKER_COLOUR = (230, 120, 40)
@@ -71,10 +72,8 @@ class MapRaster:
         cv2.polylines(self.kerbs, kerbs, False, 255, max(1, int(round(0.25 / metres_per_pixel))),
                       cv2.LINE_8, SHIFT)
 
-        # what the LIDAR image starts from: kerbs (obstacle channel) and drivable ground
-        self.lidar = np.zeros(shape + (3,), np.uint8)
-        self.lidar[..., 0] = self.kerbs
-        self.lidar[..., 1] = self.drivable
+        # what the LIDAR image starts from, one channel of flags: 1 drivable ground, 2 kerb
+        self.lidar = ((self.drivable > 0) * LIDAR_GROUND + (self.kerbs > 0) * LIDAR_KERB).astype(np.uint8)
 
         self.birdeye = np.zeros(shape + (3,), np.uint8)
         self.birdeye[self.drivable > 0] = BIRDEYE_ROAD

@@ -20,6 +20,8 @@ from sb3_cv_rl.envs.driving.rendering import (
     BIRDEYE_ROUTE,
     BIRDEYE_VEHICLE,
     BIRDEYE_WALKER,
+    LIDAR_GROUND,
+    LIDAR_KERB,
     SCALE,
     SHIFT,
     VEHICLE_COLOURS,
@@ -179,6 +181,10 @@ class LidarSensor(ImageSensor):
         # ray k in window pixels per metre: forward is up (-row), the car's right is +col
         self._col_step = -np.sin(self._angles) / config.metres_per_pixel
         self._row_step = -np.cos(self._angles) / config.metres_per_pixel
+        self._every_8th = np.arange(self.n_rays) % 8 == 0
+        flags = np.arange(256)
+        self._kerb_lut = np.where(flags & LIDAR_KERB, 255, 0).astype(np.uint8)
+        self._ground_lut = np.where(flags & LIDAR_GROUND, 255, 0).astype(np.uint8)
         dot = int(round(0.3 / config.metres_per_pixel))  # hit points about 0.3 m across
         self._dot = np.ones((dot, dot), np.uint8) if dot > 1 else None
 
@@ -193,27 +199,31 @@ class LidarSensor(ImageSensor):
         # the rays' fixed directions in the window times the distances
         cols = window.ego_col + distance * self._col_step
         rows = window.ego_row + distance * self._row_step
-        seen = np.zeros((size, size), np.uint8)
-        polygon = np.round(np.stack([cols, rows], axis=1) * SCALE).astype(np.int32)
-        cv2.fillPoly(seen, [polygon], 255, cv2.LINE_8, SHIFT)
-        # the kerbs and drivable ground the rays reach (kerbs are low: the rays pass over them)
-        static = window.from_raster(scene.raster, scene.raster.lidar, cv2.INTER_NEAREST)
-        image = cv2.bitwise_and(static, static, mask=seen)
         hit = distance < self.max_range
-        c, r = np.round(cols[hit]).astype(np.int64), np.round(rows[hit]).astype(np.int64)
+        # the region the rays reach; away from hits, every 8th ray is enough for its outline
+        outline = hit | self._every_8th
+        outline[1:] |= hit[:-1]
+        outline[:-1] |= hit[1:]
+        seen = np.zeros((size, size), np.uint8)
+        polygon = (np.stack([cols[outline], rows[outline]], axis=1) * SCALE).round().astype(np.int32)
+        cv2.fillPoly(seen, [polygon], 255, cv2.LINE_8, SHIFT)
+        # kerbs and drivable ground where the rays reach (kerbs are low: the rays pass over them)
+        flags = cv2.bitwise_and(window.from_raster(scene.raster, scene.raster.lidar, cv2.INTER_NEAREST), seen)
+        obstacles = cv2.LUT(flags, self._kerb_lut)
+        ground = cv2.LUT(flags, self._ground_lut)
+        c, r = cols[hit].round().astype(np.int64), rows[hit].round().astype(np.int64)
         inside = (c >= 0) & (c < size) & (r >= 0) & (r < size)
         if self._dot is None:
-            image[r[inside], c[inside], 0] = 255
-        else:
-            obstacles = np.zeros((size, size), np.uint8)
             obstacles[r[inside], c[inside]] = 255
-            image[..., 0] |= cv2.dilate(obstacles, self._dot)
+        else:
+            points = np.zeros((size, size), np.uint8)
+            points[r[inside], c[inside]] = 255
+            obstacles |= cv2.dilate(points, self._dot)
+        route = np.zeros((size, size), np.uint8)
         if self.config.display_route:
-            route = np.zeros((size, size), np.uint8)
             cv2.polylines(route, [scene.route_pixels()], False, 255, self.route_width,
                           cv2.LINE_8, SHIFT)
-            image[..., 2] = route
-        return image
+        return cv2.merge([obstacles, ground, route])
 
 
 class BirdeyeSensor(ImageSensor):
