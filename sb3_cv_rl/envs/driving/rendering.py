@@ -273,6 +273,13 @@ class Dashcam:
         f, h0, u_c, v_c = self.focal, self.mount_height, self.cx - 0.5, self.cy - 0.5
         w0, w1 = f / z0, f / z1
         u0, u1 = u_c + x0 * w0, u_c + x1 * w1
+        wide = np.abs(u1 - u0) > 0.5  # faces seen edge-on cover no pixel
+        if not wide.all():
+            if not wide.any():
+                return
+            z0, z1, x0, x1, w0, w1, u0, u1 = (a[wide] for a in (z0, z1, x0, x1, w0, w1, u0, u1))
+            height, box = height[wide], box[wide]
+            colours = [c for c, w in zip(colours, wide.tolist()) if w]
         quads = np.stack([u0, v_c + h0 * w0, u1, v_c + h0 * w1,
                           u1, v_c + (h0 - height) * w1, u0, v_c + (h0 - height) * w0], axis=1)
         np.clip(quads, -4096.0, 4096.0, out=quads)
