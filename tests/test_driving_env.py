@@ -179,6 +179,14 @@ def test_keyword_arguments_and_book_params_are_accepted():
     assert obs["camera"].shape == (256, 256, 3)
 
 
+def test_a_keyword_obs_size_replaces_the_params_lidar_bin():
+    with pytest.warns(UserWarning, match="CARLA-only"):
+        config = DrivingConfig.from_params(BOOK_PARAMS, obs_size=64)
+    assert (config.obs_size, config.lidar_bin) == (64, 0.5)
+    book = gym.make("sb3_cv_rl/DrivingBook-v0", obs_size=96)
+    assert book.observation_space["lidar"].shape == (96, 96, 3)
+
+
 def test_book_env_makes_no_warnings():
     with warnings.catch_warnings():
         warnings.simplefilter("error")

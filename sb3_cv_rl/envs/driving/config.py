@@ -135,6 +135,11 @@ class DrivingConfig:
         :param overrides: settings by name, e.g. ``number_of_vehicles=20``.
         """
         merged: dict[str, Any] = dict(params or {})
+        # obs_size and lidar_bin say the same thing: one given as a keyword replaces the other's
+        # value from ``params`` (the book's params with obs_size=64 means lidar_bin 0.5)
+        for given, implied in (("obs_size", "lidar_bin"), ("lidar_bin", "obs_size")):
+            if given in overrides and implied not in overrides:
+                merged.pop(implied, None)
         merged.update(overrides)
         valid = [f.name for f in dataclasses.fields(cls)]
         unknown = sorted(k for k in merged if k not in valid and k not in CARLA_ONLY_KEYS)
