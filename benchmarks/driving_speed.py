@@ -10,6 +10,7 @@ Each figure is the median over ``--repeats`` runs.
     python benchmarks/driving_speed.py            # about 2-3 minutes
     python benchmarks/driving_speed.py --quick    # a rough look in under a minute
     python benchmarks/driving_speed.py --profile  # cProfile of the default config instead
+    python benchmarks/driving_speed.py --panel docs/driving_panel.png  # the README picture
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ parser.add_argument("--repeats", type=int, default=3, help="runs per env; the me
 parser.add_argument("--quick", action="store_true", help="fewer steps and repeats")
 parser.add_argument("--cpu", type=int, default=0, help="pin the process to this CPU core (-1: no pinning)")
 parser.add_argument("--profile", action="store_true", help="profile Driving-v0 (default) and print where the time goes")
+parser.add_argument("--panel", metavar="PNG", help="write the rgb_array panel of a short drive to this file instead")
 args = parser.parse_args()
 if args.quick:
     args.steps, args.highway_steps, args.repeats = 1000, 60, 1
@@ -108,9 +110,28 @@ def profile() -> None:
     pstats.Stats(profiler).sort_stats("cumulative").print_stats(40)
 
 
+def panel(path: str, seed: int = 9, steps: int = 70) -> None:
+    """The render panel of DrivingBook-v0 (25 cars, 8 walkers) after a short lane-keeping drive."""
+    env = gym.make("sb3_cv_rl/DrivingBook-v0", render_mode="rgb_array", discrete=False,
+                   number_of_vehicles=25, number_of_walkers=8)
+    obs, _ = env.reset(seed=seed)
+    for _ in range(steps):
+        lateral, minus_delta_yaw, speed, vehicle_front = obs["state"]
+        steer = np.clip(-0.3 * lateral + 1.0 * minus_delta_yaw, -0.3, 0.3) / 0.3  # right is +
+        accel = 0.3 if speed < 7 and not vehicle_front else -0.6
+        obs, _, terminated, truncated, _ = env.step(np.array([accel, steer], np.float32))
+        if terminated or truncated:
+            break
+    cv2.imwrite(path, cv2.cvtColor(env.render(), cv2.COLOR_RGB2BGR))
+    print(f"wrote {path}")
+
+
 def main() -> None:
     if args.profile:
         profile()
+        return
+    if args.panel:
+        panel(args.panel)
         return
     results = []
     for name, make, kind in CASES:
