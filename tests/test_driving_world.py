@@ -177,6 +177,29 @@ def test_driving_into_a_car_terminates_with_vehicle_collision():
     assert terminated and info["collision"] == "vehicle"
 
 
+def test_every_vehicle_collision_is_with_a_real_car():
+    """pymunk only holds the cars near the ego; the others must not linger where they were."""
+    hits = 0
+    for seed in range(6):
+        env = DrivingEnv(observations=("state",), number_of_vehicles=30, number_of_walkers=4)
+        env.reset(seed=seed)
+        env.action_space.seed(seed)
+        for _ in range(1500):
+            _, _, terminated, truncated, info = env.step(env.action_space.sample() if _ % 4 else 7)
+            if info["collision"] == "vehicle":
+                hits += 1
+                ego = box_corners(np.array([env._ego.x]), np.array([env._ego.y]),
+                                  np.array([env._ego.heading]), CAR_LENGTH + 0.6, CAR_WIDTH + 0.6)[0]
+                assert any(boxes_overlap(ego, car) for car in env._traffic.corners())
+            if terminated or truncated:
+                env.reset()
+        far = np.abs(env._traffic.poses[:, :2] - (env._ego.x, env._ego.y)).sum(axis=1) > 30.0
+        for body, is_far in zip(env._world.vehicle_bodies, far):
+            if is_far:
+                assert body.position.x > 1e5  # parked
+    assert hits > 0
+
+
 def boxes_overlap(a: np.ndarray, b: np.ndarray) -> bool:
     """Separating-axis test of two convex quadrilaterals (4, 2)."""
     for poly in (a, b):

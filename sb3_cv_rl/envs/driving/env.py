@@ -142,7 +142,8 @@ class DrivingEnv(gym.Env):
             self._world = None
         network = self._network
         if self._world is None:
-            reach = max(c.obs_range, c.lidar_scan_range) + 10.0 if c.lidar_backend == "pymunk" else 25.0
+            # the pymunk LIDAR sees the bodies, so all within its range (Manhattan) must be synced
+            reach = (max(c.obs_range, c.lidar_scan_range) + 10.0) * math.sqrt(2) if c.lidar_backend == "pymunk" else 25.0
             self._world = World(network, c.number_of_vehicles, c.number_of_walkers, sync_radius=reach)
             self._raster = map_raster(network, c.metres_per_pixel)
             self._walls = walls_of(network)
@@ -160,7 +161,7 @@ class DrivingEnv(gym.Env):
         ahead = self._route.waypoints(0.0, 3, 6.0)[:, :2]
         self._traffic.spawn(rng, keep_clear=[(x, y)] + [tuple(p) for p in ahead])
         self._walkers.spawn(rng)
-        self._world.place((x, y, heading), self._traffic.poses, self._walkers.xy)
+        self._world.place((x, y, heading))
         self._history: deque[np.ndarray] = deque(maxlen=c.max_past_step)
         self._history.append(self._traffic.corners())
         self._steps = 0

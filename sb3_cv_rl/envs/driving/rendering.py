@@ -293,7 +293,7 @@ class Dashcam:
         boxes = box.tolist()
         last = len(order) - 1
         for n, k in enumerate(order):
-            cv2.fillPoly(image, [quads[k]], colours[k], cv2.LINE_8, SHIFT)
+            cv2.fillConvexPoly(image, quads[k], colours[k], cv2.LINE_8, SHIFT)
             b = boxes[k]
             if b < 0 and movers is not None and (n == last or boxes[order[n + 1]] != b):
                 i = -1 - b  # a mover: its top after its sides
@@ -312,7 +312,7 @@ class Dashcam:
         x = dx * rx + dy * ry
         f = self.focal
         pts = np.stack([self.cx - 0.5 + f * x / z, self.cy - 0.5 + f * (self.mount_height - height) / z], axis=1)
-        cv2.fillPoly(image, [np.round(pts * SCALE).astype(np.int32)], colour, cv2.LINE_8, SHIFT)
+        cv2.fillConvexPoly(image, np.round(pts * SCALE).astype(np.int32), colour, cv2.LINE_8, SHIFT)
 
 
 _MOVER_SHADE = np.array([1.0, 0.75, 0.9, 0.75])  # front, right side, back, left side

@@ -33,6 +33,7 @@ WALKER_RADIUS = 0.35  # [m]
 KERB_RADIUS = 0.0  # [m] kerbs are lines: the LIDAR backends then agree exactly
 CELL_SIZE = 10.0  # [m] of the grid that culls scenery segments around the LIDAR
 SYNC_RADIUS = 25.0  # [m] (Manhattan) cars and walkers this close to the ego are moved in the space
+PARKING = (1.0e6, 1.0e6)  # [m] where the bodies of the cars and walkers far from the ego wait
 
 
 def box_corners(x: np.ndarray, y: np.ndarray, heading: np.ndarray, length: float,
@@ -110,18 +111,17 @@ class World:
             self.collision = kind
 
     # ------------------------------------------------------------------ moving things
-    def place(self, ego_pose: tuple[float, float, float], vehicle_poses: np.ndarray,
-              walker_xy: np.ndarray) -> None:
-        """Teleport every body (at reset). Poses are rows of (x, y, heading)."""
+    def place(self, ego_pose: tuple[float, float, float]) -> None:
+        """Put the ego at (x, y, heading) and park every other body (at reset)."""
         self.ego_body.position = (ego_pose[0], ego_pose[1])
         self.ego_body.angle = ego_pose[2]
         self.ego_body.velocity = (0.0, 0.0)
         self.ego_body.angular_velocity = 0.0
-        for body, (x, y, h) in zip(self.vehicle_bodies, vehicle_poses):
-            body.position, body.angle = (x, y), h
-            body.velocity, body.angular_velocity = (0.0, 0.0), 0.0
-        for body, (x, y) in zip(self.walker_bodies, walker_xy):
-            body.position, body.velocity = (x, y), (0.0, 0.0)
+        # every other body waits far away until the ego comes near it (see ``step``)
+        for i, body in enumerate(self.vehicle_bodies + self.walker_bodies):
+            self._park(body, i)
+        self._vehicle_parked = [True] * len(self.vehicle_bodies)
+        self._walker_parked = [True] * len(self.walker_bodies)
         self.collision = None
 
     def step(self, ego, dt: float, substeps: int, vehicle_from: np.ndarray,
@@ -129,8 +129,8 @@ class World:
         """Advance ``dt`` seconds in ``substeps`` pymunk steps; returns what the ego hit, if anything.
 
         Only the cars and walkers within ``sync_radius`` of the ego, the only ones it could
-        touch during the step, are moved in the space: each is put at its pose and given the
-        velocity that brings it to its next pose in ``dt``. The others wait where they were.
+        touch during the step, are in the space's town: each is put at its pose and given the
+        velocity that brings it to its next pose in ``dt``. The others wait far away.
 
         :param ego: the :class:`~sb3_cv_rl.envs.driving.vehicles.EgoVehicle`, integrated here.
         :param vehicle_from: (N, 3) traffic poses now; ``vehicle_to``: after ``dt``.
@@ -139,23 +139,9 @@ class World:
         self.collision = None
         ex, ey = ego.x, ego.y
         if len(vehicle_from):
-            near = np.flatnonzero(np.abs(vehicle_from[:, 0] - ex) + np.abs(vehicle_from[:, 1] - ey)
-                                  < self.sync_radius)
-            for i in near.tolist():
-                (x, y, h), (x1, y1, h1) = vehicle_from[i].tolist(), vehicle_to[i].tolist()
-                body = self.vehicle_bodies[i]
-                body.position = (x, y)
-                body.angle = h
-                body.velocity = ((x1 - x) / dt, (y1 - y) / dt)
-                body.angular_velocity = ((h1 - h + math.pi) % (2 * math.pi) - math.pi) / dt
+            self._sync(self.vehicle_bodies, self._vehicle_parked, vehicle_from, vehicle_to, dt, ex, ey)
         if len(walker_from):
-            near = np.flatnonzero(np.abs(walker_from[:, 0] - ex) + np.abs(walker_from[:, 1] - ey)
-                                  < self.sync_radius)
-            for i in near.tolist():
-                (x, y), (x1, y1) = walker_from[i].tolist(), walker_to[i].tolist()
-                body = self.walker_bodies[i]
-                body.position = (x, y)
-                body.velocity = ((x1 - x) / dt, (y1 - y) / dt)
+            self._sync(self.walker_bodies, self._walker_parked, walker_from, walker_to, dt, ex, ey)
         h = dt / substeps
         body = self.ego_body
         angle = body.angle
@@ -168,6 +154,33 @@ class World:
         x, y = body.position
         ego.x, ego.y, ego.heading = x, y, (angle + math.pi) % (2 * math.pi) - math.pi
         return self.collision
+
+    def _sync(self, bodies: list[pymunk.Body], parked: list[bool], pose_from: np.ndarray,
+              pose_to: np.ndarray, dt: float, ex: float, ey: float) -> None:
+        """Put the bodies near the ego at their poses, moving towards the next ones; park the
+        others far outside the town, where they cannot touch anything."""
+        near = (np.abs(pose_from[:, 0] - ex) + np.abs(pose_from[:, 1] - ey) < self.sync_radius).tolist()
+        turning = pose_from.shape[1] == 3
+        for i, is_near in enumerate(near):
+            body = bodies[i]
+            if is_near:
+                x, y = float(pose_from[i, 0]), float(pose_from[i, 1])
+                body.position = (x, y)
+                body.velocity = ((float(pose_to[i, 0]) - x) / dt, (float(pose_to[i, 1]) - y) / dt)
+                if turning:
+                    h, h1 = float(pose_from[i, 2]), float(pose_to[i, 2])
+                    body.angle = h
+                    body.angular_velocity = ((h1 - h + math.pi) % (2 * math.pi) - math.pi) / dt
+                parked[i] = False
+            elif not parked[i]:
+                self._park(body, i)
+                parked[i] = True
+
+    @staticmethod
+    def _park(body: pymunk.Body, index: int) -> None:
+        body.position = (PARKING[0] + 20.0 * index, PARKING[1])
+        body.velocity = (0.0, 0.0)
+        body.angular_velocity = 0.0
 
     # ------------------------------------------------------------------ LIDAR
     def nearby_segments(self, x: float, y: float, max_range: float, kerbs: bool = True) -> np.ndarray:
