@@ -59,6 +59,7 @@ class Route:
         self._inv_len2 = 1.0 / np.maximum(self._ex**2 + self._ey**2, 1e-12)
         self._inv_step = 1.0 / np.maximum(steps, 1e-12)
         self._step_vectors = np.diff(self.points, axis=0)
+        self._waypoint_tables: dict[float, np.ndarray] = {}
 
     @classmethod
     def plan(cls, network: RoadNetwork, lane: int, s: float, length: float,
@@ -122,14 +123,23 @@ class Route:
         return s, lateral, heading
 
     def waypoints(self, s: float, count: int, spacing: float) -> np.ndarray:
-        """(count, 3) x, y, heading of waypoints every ``spacing`` metres ahead of progress ``s``."""
-        ahead = np.minimum(s + spacing * np.arange(1, count + 1), self.s[-1])
-        i = np.minimum(np.searchsorted(self.s, ahead, side="right") - 1, len(self.s) - 2)
-        t = ((ahead - self.s[i]) * self._inv_step[i])[:, None]
-        out = np.empty((count, 3))
-        out[:, :2] = self.points[i] + t * self._step_vectors[i]
-        out[:, 2] = self.headings[i]
-        return out
+        """(count, 3) x, y, heading of the next ``count`` waypoints beyond progress ``s``.
+
+        As gym-carla's planner, waypoints are fixed points of the route, every ``spacing``
+        metres (from its start); the ones the car has passed drop out.
+        """
+        table = self._waypoint_tables.get(spacing)
+        if table is None:
+            marks = np.arange(0.0, self.s[-1] + spacing, spacing)
+            i = np.clip(np.searchsorted(self.s, marks, side="right") - 1, 0, len(self.s) - 2)
+            t = np.clip((marks - self.s[i]) * self._inv_step[i], 0.0, 1.0)[:, None]
+            table = np.empty((len(marks), 3))
+            table[:, :2] = self.points[i] + t * self._step_vectors[i]
+            table[:, 2] = self.headings[i]
+            # padded with the last point, so that up to 100 (the most max_waypt allows) remain
+            table = self._waypoint_tables[spacing] = np.concatenate([table, np.repeat(table[-1:], 100, axis=0)])
+        first = min(int(s // spacing) + 1, len(table) - count)
+        return table[first:first + count]
 
     def lane_at(self, s: float) -> tuple[int, float, int]:
         """(lane, s along that lane, the route's lane before it or -1) at route progress ``s``."""
