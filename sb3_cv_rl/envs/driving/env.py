@@ -53,8 +53,9 @@ class DrivingEnv(gym.Env):
     - ``camera``: (S, S, 3) uint8, 0-255: forward dashcam, ``camera_fov`` 110 deg, road ahead
       in perspective with lane markings, kerbs, and cars, walkers and buildings with height.
     - ``lidar``: (S, S, 3) uint8, 0 or 255: LIDAR image of the ``obs_range`` (32 m) square,
-      ``d_behind`` (12 m) of it behind the car, forward up. Channel 0: points where rays hit
-      obstacles (cars, walkers, kerbs, buildings); 1: drivable ground the rays reach; 2: route.
+      ``d_behind`` (12 m) of it behind the car, forward up. Channel 0: obstacle points (rays'
+      hits on cars, walkers and buildings, and the kerbs where the rays reach them: the roof
+      LIDAR sees over kerbs); 1: drivable ground the rays reach; 2: the route's waypoints.
     - ``birdeye``: (S, S, 3) uint8, 0-255: semantic top-down view of the same square (roads,
       lane lines, route blue, traffic green, walkers orange, ego red).
     - ``lidar_scan``: (``lidar_scan_beams``,) float32 in [0, 1]: 240 beam distances over

@@ -57,11 +57,6 @@ class EgoVehicle:
         yaw_rate = self.speed * math.sin(slip) / (0.5 * self.wheelbase)
         return self.speed * math.cos(direction), self.speed * math.sin(direction), yaw_rate
 
-    @property
-    def velocity_vector(self) -> np.ndarray:
-        """(2,) velocity of the car's centre in the world frame (ignoring slip)."""
-        return self.speed * np.array([math.cos(self.heading), math.sin(self.heading)])
-
 
 class Traffic:
     """Cars that follow lanes and random routes, keep their distance and take turns.

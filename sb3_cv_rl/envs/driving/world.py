@@ -13,11 +13,15 @@ rays with the nearby segments at once (``lidar_backend="numpy"``, the default: m
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pymunk
 
 from sb3_cv_rl.envs.driving.road import RoadNetwork
+
+if TYPE_CHECKING:
+    from sb3_cv_rl.envs.driving.vehicles import EgoVehicle
 
 # Collision types, and ShapeFilter categories (bit masks) of the same things.
 KERB, BUILDING, EGO, VEHICLE, WALKER = 1, 2, 3, 4, 5
@@ -124,7 +128,7 @@ class World:
         self._walker_parked = [True] * len(self.walker_bodies)
         self.collision = None
 
-    def step(self, ego, dt: float, substeps: int, vehicle_from: np.ndarray,
+    def step(self, ego: "EgoVehicle", dt: float, substeps: int, vehicle_from: np.ndarray,
              vehicle_to: np.ndarray, walker_from: np.ndarray, walker_to: np.ndarray) -> str | None:
         """Advance ``dt`` seconds in ``substeps`` pymunk steps; returns what the ego hit, if anything.
 
