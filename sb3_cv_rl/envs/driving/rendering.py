@@ -46,7 +46,7 @@ BUILDING_COLOUR = (168, 150, 132)
 
 class MapRaster:
     """The static town drawn top-down at ``metres_per_pixel``: a semantic map for the bird-eye
-    view, a textured ground for the dashcam and the drivable-area mask for the LIDAR.
+    view, a textured ground for the dashcam, and the LIDAR's flags (drivable ground, kerbs).
 
     :param network: the town.
     :param metres_per_pixel: resolution (the LIDAR's ``lidar_bin``).
@@ -65,18 +65,18 @@ class MapRaster:
         line = max(1, int(round(0.15 / metres_per_pixel)))
         dashes = [self.pixels(d) for c in network.centre_lines for d in _dashes(c, 3.0, 3.0)]
 
-        self.drivable = np.zeros(shape, np.uint8)
+        drivable = np.zeros(shape, np.uint8)
         for road in roads:  # one call each: cv2 fills overlapping polygons of one call even-odd
-            cv2.fillPoly(self.drivable, [road], 255, cv2.LINE_8, SHIFT)
-        self.kerbs = np.zeros(shape, np.uint8)
-        cv2.polylines(self.kerbs, kerbs, False, 255, max(1, int(round(0.25 / metres_per_pixel))),
+            cv2.fillPoly(drivable, [road], 255, cv2.LINE_8, SHIFT)
+        kerb_mask = np.zeros(shape, np.uint8)
+        cv2.polylines(kerb_mask, kerbs, False, 255, max(1, int(round(0.25 / metres_per_pixel))),
                       cv2.LINE_8, SHIFT)
 
         # what the LIDAR image starts from, one channel of flags: 1 drivable ground, 2 kerb
-        self.lidar = ((self.drivable > 0) * LIDAR_GROUND + (self.kerbs > 0) * LIDAR_KERB).astype(np.uint8)
+        self.lidar = ((drivable > 0) * LIDAR_GROUND + (kerb_mask > 0) * LIDAR_KERB).astype(np.uint8)
 
         self.birdeye = np.zeros(shape + (3,), np.uint8)
-        self.birdeye[self.drivable > 0] = BIRDEYE_ROAD
+        self.birdeye[drivable > 0] = BIRDEYE_ROAD
         cv2.fillPoly(self.birdeye, buildings, BIRDEYE_BUILDING, cv2.LINE_8, SHIFT)
         cv2.polylines(self.birdeye, kerbs, False, BIRDEYE_KERB, line, cv2.LINE_8, SHIFT)
         cv2.polylines(self.birdeye, dashes, False, BIRDEYE_LINE, line, cv2.LINE_8, SHIFT)
@@ -84,9 +84,9 @@ class MapRaster:
         self.ground = np.empty(shape + (3,), np.uint8)
         self.ground[:] = GROUND_GRASS
         size = 2 * int(round(SIDEWALK_WIDTH / metres_per_pixel)) + 1
-        sidewalk = cv2.dilate(self.drivable, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size)))
+        sidewalk = cv2.dilate(drivable, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size)))
         self.ground[sidewalk > 0] = GROUND_SIDEWALK
-        self.ground[self.drivable > 0] = GROUND_ROAD
+        self.ground[drivable > 0] = GROUND_ROAD
         cv2.fillPoly(self.ground, buildings, GROUND_BUILDING, cv2.LINE_8, SHIFT)
         cv2.polylines(self.ground, kerbs, False, GROUND_KERB, line + 1, cv2.LINE_AA, SHIFT)
         cv2.polylines(self.ground, dashes, False, GROUND_CENTRE_LINE, line + 1, cv2.LINE_AA, SHIFT)
