@@ -32,6 +32,7 @@ test: $(STAMP)
 benchmarks: $(STAMP)
 	$(BIN)/python benchmarks/tabular.py
 	$(BIN)/python benchmarks/cartpole.py
+	$(BIN)/python benchmarks/driving_speed.py
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache
