@@ -6,10 +6,9 @@ from __future__ import annotations
 import sys
 import time
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
+import cv2
 
 import sb3_cv_rl
 from sb3_cv_rl.errors import UsageError
@@ -80,6 +79,9 @@ def train(settings: TrainSettings) -> dict[str, Any]:
         raise UsageError(f"--n-envs must be >= 1, got {settings.n_envs}")
     check_device(settings.device)
     resolve_env_id(settings.env_id)
+    # OpenCV's worker threads only add overhead on small sensor images (measured on the
+    # driving world); leave the cores to the simulation and torch.
+    cv2.setNumThreads(1)
     probe = make_env(settings.env_id, settings.env_kwargs)
     algo = algorithms.choose_algo(settings.algo, probe, settings.env_id)
     if algo == "qlearning" and settings.n_envs != 1:
