@@ -254,25 +254,40 @@ def point_segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarr
     return np.hypot(*(points[:, None, :] - closest).transpose(2, 0, 1))
 
 
+_RAY_UNITS: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # per ray count: cos, sin of k * 2 pi / n
+_INDEX = np.arange(4096)  # sliced instead of a new np.arange per call
+
+
+def _ray_units(n_rays: int) -> tuple[np.ndarray, np.ndarray]:
+    units = _RAY_UNITS.get(n_rays)
+    if units is None:
+        angles = np.arange(n_rays) * (2 * math.pi / n_rays)
+        units = _RAY_UNITS[n_rays] = (np.cos(angles), np.sin(angles))
+    return units
+
+
 def cast_rays(origin: tuple[float, float], first_angle: float, n_rays: int, max_range: float,
               segments: np.ndarray) -> np.ndarray:
     """Distances of ``n_rays`` rays from ``origin`` (angles ``first_angle + k * 2 pi / n_rays``) to
     the nearest of ``segments`` (S, 4), capped at ``max_range``.
 
     Each segment is intersected only with the rays inside the angle it spans as seen from the
-    origin, so the work grows with rays + segments, not rays x segments.
+    origin, so the work grows with rays + segments, not rays x segments. (Few numpy calls on
+    small arrays: at this size each call's fixed cost, not its arithmetic, is the time.)
     """
     out = np.full(n_rays, max_range)
-    if len(segments) == 0:
+    n_segments = len(segments)
+    if n_segments == 0:
         return out
-    x0 = segments[:, 0] - origin[0]
-    y0 = segments[:, 1] - origin[1]
-    ex = segments[:, 2] - segments[:, 0]
-    ey = segments[:, 3] - segments[:, 1]
-    a0 = np.arctan2(y0, x0)
-    span = np.arctan2(y0 + ey, x0 + ex) - a0
-    span = (span + math.pi) % (2 * math.pi) - math.pi
-    start = np.where(span >= 0, a0, a0 + span) - first_angle
+    ox, oy = origin
+    rel = segments - (ox, oy, ox, oy)  # both ends relative to the origin
+    x0, y0 = rel[:, 0], rel[:, 1]
+    edge = rel[:, 2:] - rel[:, :2]
+    ex, ey = edge[:, 0], edge[:, 1]
+    ends = np.arctan2(rel[:, 1::2], rel[:, 0::2])  # (S, 2) angles of both ends
+    a0 = ends[:, 0]
+    span = (ends[:, 1] - a0 + math.pi) % (2 * math.pi) - math.pi
+    start = a0 + np.minimum(span, 0.0) - first_angle
     step = 2 * math.pi / n_rays
     k0 = np.ceil(start / step)
     counts = (np.floor((start + np.abs(span)) / step) - k0 + 1).astype(np.int64)
@@ -280,16 +295,17 @@ def cast_rays(origin: tuple[float, float], first_angle: float, n_rays: int, max_
     total = int(counts.sum())
     if total == 0:
         return out
-    seg = np.repeat(np.arange(len(segments)), counts)
-    first = np.cumsum(counts) - counts
-    k = np.arange(total) - np.repeat(first, counts) + np.repeat(k0.astype(np.int64), counts)
+    seg = np.repeat(_INDEX[:n_segments] if n_segments <= len(_INDEX) else np.arange(n_segments), counts)
+    # ray index of each (segment, ray) pair: k0 of its segment plus its rank within the segment
+    k = np.arange(total) - np.repeat(np.cumsum(counts) - counts - k0.astype(np.int64), counts)
     ray = k % n_rays
-    angles = first_angle + np.arange(n_rays) * step
-    dx, dy = np.cos(angles)[ray], np.sin(angles)[ray]
+    cos_k, sin_k = _ray_units(n_rays)
+    cf, sf = math.cos(first_angle), math.sin(first_angle)
+    cos_r, sin_r = cos_k[ray], sin_k[ray]
+    dx = cos_r * cf - sin_r * sf  # the rays' world directions
+    dy = sin_r * cf + cos_r * sf
     den = dx * ey[seg] - dy * ex[seg]
-    num = (x0 * ey - y0 * ex)[seg]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = num / den
+    t = np.divide((x0 * ey - y0 * ex)[seg], den, out=np.full(total, np.inf), where=den != 0.0)
     t[~(t > 0)] = np.inf
     np.minimum.at(out, ray, t)
     return out
