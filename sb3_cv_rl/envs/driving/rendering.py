@@ -37,7 +37,6 @@ GROUND_KERB = (205, 205, 200)
 GROUND_CENTRE_LINE = (235, 205, 70)
 GROUND_BUILDING = (105, 98, 92)
 SKY_TOP, SKY_HORIZON = (92, 150, 215), (200, 220, 235)
-LIDAR_GROUND, LIDAR_KERB = 1, 2  # flags of MapRaster.lidar
 VEHICLE_COLOURS = ((200, 40, 40), (40, 90, 200), (230, 230, 230), (40, 40, 40), (220, 170, 30),
                    (120, 120, 130), (30, 140, 80), (150, 60, 160))
 WALKER_COLOUR = (230, 120, 40)
@@ -46,7 +45,7 @@ BUILDING_COLOUR = (168, 150, 132)
 
 class MapRaster:
     """The static town drawn top-down at ``metres_per_pixel``: a semantic map for the bird-eye
-    view, a textured ground for the dashcam, and the LIDAR's flags (drivable ground, kerbs).
+    view, a textured ground for the dashcam, and the LIDAR's channels (kerbs, drivable ground).
 
     :param network: the town.
     :param metres_per_pixel: resolution (the LIDAR's ``lidar_bin``).
@@ -72,8 +71,11 @@ class MapRaster:
         cv2.polylines(kerb_mask, kerbs, False, 255, max(1, int(round(0.25 / metres_per_pixel))),
                       cv2.LINE_8, SHIFT)
 
-        # what the LIDAR image starts from, one channel of flags: 1 drivable ground, 2 kerb
-        self.lidar = ((drivable > 0) * LIDAR_GROUND + (kerb_mask > 0) * LIDAR_KERB).astype(np.uint8)
+        # what the LIDAR image starts from: kerbs 255 in channel 0, drivable ground 255 in
+        # channel 1, channel 2 empty (the route goes there)
+        self.lidar_channels = np.zeros(shape + (3,), np.uint8)
+        self.lidar_channels[..., 0] = np.where(kerb_mask > 0, 255, 0)
+        self.lidar_channels[..., 1] = np.where(drivable > 0, 255, 0)
 
         self.birdeye = np.zeros(shape + (3,), np.uint8)
         self.birdeye[drivable > 0] = BIRDEYE_ROAD
@@ -147,20 +149,31 @@ class EgoWindow:
         self.right = (math.sin(heading), -math.cos(heading))
         self.ego_col = self.half / self.mpp - 0.5  # where the ego's centre is
         self.ego_row = self.ahead / self.mpp - 0.5
-        # world (x, y) -> (col, row): col grows to the car's right, row backwards
+        # world (x, y) -> (col, row): col grows to the car's right, row backwards; plain floats
+        # here, the arrays only when a sensor asks for them
         (fx, fy), (rx, ry) = self.forward, self.right
         k = 1.0 / self.mpp
-        self._matrix = np.array([[rx * k, -fx * k], [ry * k, -fy * k]])
-        self._offset = np.array([self.ego_col, self.ego_row]) - np.array([x, y]) @ self._matrix
-        self._fixed_matrix, self._fixed_offset = self._matrix * SCALE, self._offset * SCALE
+        m00, m01, m10, m11 = rx * k, -fx * k, ry * k, -fy * k
+        self._affine = (m00, m01, m10, m11, self.ego_col - (x * m00 + y * m10),
+                        self.ego_row - (x * m01 + y * m11))
+        self._fixed: np.ndarray | None = None
+
+    @property
+    def _fixed_affine(self) -> np.ndarray:
+        """(3, 2): rows 0-1 the matrix, row 2 the offset, of :meth:`fixed`."""
+        if self._fixed is None:
+            self._fixed = np.array(self._affine).reshape(3, 2) * SCALE
+        return self._fixed
 
     def to_pixels(self, points: np.ndarray) -> np.ndarray:
         """World points (..., 2) as float window pixel coordinates (col, row)."""
-        return points @ self._matrix + self._offset
+        affine = np.array(self._affine).reshape(3, 2)
+        return points @ affine[:2] + affine[2]
 
     def fixed(self, points: np.ndarray) -> np.ndarray:
         """World points as fixed-point pixel coordinates for cv2 drawing with ``SHIFT``."""
-        return (points @ self._fixed_matrix + self._fixed_offset).round().astype(np.int32)
+        affine = self._fixed_affine
+        return (points @ affine[:2] + affine[2]).round().astype(np.int32)
 
     def from_raster(self, raster: MapRaster, image: np.ndarray, interpolation: int) -> np.ndarray:
         """This window cut out of a raster-aligned ``image`` with one ``cv2.warpAffine``."""
@@ -205,6 +218,15 @@ class Dashcam:
         self._ground_from_pixel = np.array([[h, 0.0, h * (0.5 - self.cx)],
                                             [0.0, 0.0, self.focal * h],
                                             [0.0, 1.0, 0.5 - self.cy]])
+        self._ground_below_haze = self._ground_from_pixel @ self._below_haze
+        self._slope = width / 2 / self.focal + 0.05  # of the field of view's sides, with a margin
+        # the face culling matrix (see ``_draw_faces``): rows are the columns of Walls.table,
+        # the entries that depend on the pose are rewritten each frame
+        self._cull = np.zeros((13, 12))
+        self._cull_entries = np.ravel_multi_index(np.array(
+            [(r, c) for c, rows in enumerate([(0, 1, 12), (2, 3, 12)] * 4 + [(4, 5, 6)] * 2
+                                           + [(0, 1, 12), (2, 3, 12)]) for r in rows]).T, (13, 12))
+        self._cull_bounds = np.array([self.near, self.near, -far, -far] + [0.0] * 6)
 
     def pose(self, x: float, y: float, heading: float) -> tuple[float, float, float, float, float, float]:
         """Camera position (x, y), forward (fx, fy) and right (rx, ry) vectors for an ego pose."""
@@ -221,13 +243,17 @@ class Dashcam:
         :param heights: (K,) their heights [m]; ``colours``: (K, 3) their RGB colours.
         """
         cx, cy, fx, fy, rx, ry = pose = self.pose(*ego)
-        world_from_ground = np.array([[rx, fx, cx], [ry, fy, cy], [0.0, 0.0, 1.0]])
-        matrix = raster.raster_from_world() @ world_from_ground @ self._ground_from_pixel
         image = self.sky.copy()
         rows = self.height - self.sky_rows  # only the ground nearer than ``far`` is warped
         if rows > 0:
-            cv2.warpPerspective(raster.ground, matrix @ self._below_haze, (self.width, rows),
-                                dst=image[self.sky_rows:], flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+            # raster <- world <- ground <- pixel, the first two multiplied out by hand
+            k, m = 1.0 / raster.mpp, raster.mpp
+            raster_from_ground = np.array([[k * rx, k * fx, (cx - raster.x0) / m - 0.5],
+                                           [-k * ry, -k * fy, (raster.y1 - cy) / m - 0.5],
+                                           [0.0, 0.0, 1.0]])
+            cv2.warpPerspective(raster.ground, raster_from_ground @ self._ground_below_haze,
+                                (self.width, rows), dst=image[self.sky_rows:],
+                                flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                                 borderMode=cv2.BORDER_CONSTANT, borderValue=GROUND_GRASS)
         faces = walls.near(cx, cy)
         movers = None
@@ -249,43 +275,47 @@ class Dashcam:
         far to near, box by box. ``faces`` has the layout of :attr:`Walls.table`; box ids are
         building indices, or -1 - index for movers."""
         cx, cy, fx, fy, rx, ry = pose
-        facing = faces[:, 4:6] @ (cx, cy) > faces[:, 6]  # the camera is outside the face
-        cam = (faces[:, :4].reshape(-1, 2) - (cx, cy)) @ ((fx, rx), (fy, ry))
-        z, x = cam[:, 0].reshape(-1, 2), cam[:, 1].reshape(-1, 2)  # depth, offset to the right
-        slope = self.width / 2 / self.focal + 0.05
-        bound = slope * z
-        keep = facing & (z.max(axis=1) > self.near) & (z.min(axis=1) < self.far)
-        keep &= ~(x > bound).all(axis=1) & ~(x < -bound).all(axis=1)
-        if not keep.any():
+        # One matrix product gives per face the ten numbers of the culling test (both ends'
+        # depth beyond the near plane and short of ``far``, inside the field of view's sides;
+        # the camera outside the face) and both ends' offsets x; a face is kept when each of
+        # the five tests holds for at least one of its pair of columns.
+        s, zc, xc = self._slope, cx * fx + cy * fy, cx * rx + cy * ry
+        sfr, sfl, sgr, sgl = s * fx - rx, s * fy - ry, s * fx + rx, s * fy + ry
+        self._cull.flat[self._cull_entries] = (
+            fx, fy, -zc, fx, fy, -zc, -fx, -fy, zc, -fx, -fy, zc,
+            sfr, sfl, xc - s * zc, sfr, sfl, xc - s * zc, sgr, sgl, -xc - s * zc, sgr, sgl, -xc - s * zc,
+            cx, cy, -1.0, cx, cy, -1.0, rx, ry, -xc, rx, ry, -xc)
+        culled = faces @ self._cull
+        keep = np.flatnonzero((culled[:, :10] > self._cull_bounds).reshape(-1, 5, 2).any(axis=2).all(axis=1))
+        if len(keep) == 0:
             return
-        z, x, faces = z[keep], x[keep], faces[keep]
-        height = faces[:, 7]
-        box = faces[:, 8].astype(np.int64)
-        colours = faces[:, 9:12].astype(np.uint8).tolist()
-        # clip to the near plane
-        z0, z1, x0, x1 = z[:, 0], z[:, 1], x[:, 0], x[:, 1]
-        if (z < self.near).any():
+        culled, faces = culled[keep], faces[keep]
+        z, x = culled[:, 0:2], culled[:, 10:12]  # (K, 2) depth and offset to the right of both ends
+        if (z < self.near).any():  # clip to the near plane
+            z0, z1, x0, x1 = z[:, 0], z[:, 1], x[:, 0], x[:, 1]
             with np.errstate(divide="ignore", invalid="ignore"):
                 t0 = np.where(z0 < self.near, (self.near - z0) / (z1 - z0), 0.0)
                 t1 = np.where(z1 < self.near, (self.near - z1) / (z0 - z1), 0.0)
-            x0, z0, x1, z1 = (x0 + t0 * (x1 - x0), z0 + t0 * (z1 - z0),
-                              x1 + t1 * (x0 - x1), z1 + t1 * (z0 - z1))
-        f, h0, u_c, v_c = self.focal, self.mount_height, self.cx - 0.5, self.cy - 0.5
-        w0, w1 = f / z0, f / z1
-        u0, u1 = u_c + x0 * w0, u_c + x1 * w1
-        wide = np.abs(u1 - u0) > 0.5  # faces seen edge-on cover no pixel
-        if not wide.all():
-            if not wide.any():
-                return
-            z0, z1, x0, x1, w0, w1, u0, u1 = (a[wide] for a in (z0, z1, x0, x1, w0, w1, u0, u1))
-            height, box = height[wide], box[wide]
-            colours = [c for c, w in zip(colours, wide.tolist()) if w]
-        quads = np.stack([u0, v_c + h0 * w0, u1, v_c + h0 * w1,
-                          u1, v_c + (h0 - height) * w1, u0, v_c + (h0 - height) * w0], axis=1)
+            z = np.stack([z0 + t0 * (z1 - z0), z1 + t1 * (z0 - z1)], axis=1)
+            x = np.stack([x0 + t0 * (x1 - x0), x1 + t1 * (x0 - x1)], axis=1)
+        # quad corners: bottom of end 0, bottom of end 1, top of end 1, top of end 0
+        w = (self.focal / z)[:, _QUAD_ENDS]
+        quads = np.empty((len(z), 4, 2))
+        u = quads[:, :, 0]
+        np.multiply(x[:, _QUAD_ENDS], w, out=u)
+        u += self.cx - 0.5
+        wide = np.flatnonzero(np.abs(u[:, 1] - u[:, 0]) > 0.5)  # faces seen edge-on cover no pixel
+        if len(wide) == 0:
+            return
+        quads[:, :, 1] = (self.mount_height - faces[:, 7:8] * _QUAD_TOP) * w + (self.cy - 0.5)
         np.clip(quads, -4096.0, 4096.0, out=quads)
-        quads = (quads * SCALE).round().astype(np.int32).reshape(-1, 4, 2)
+        quads = (quads * SCALE).round().astype(np.int32)
+        distance = (z * z + x * x).min(axis=1)
+        if len(wide) < len(z):
+            quads, distance, faces = quads[wide], distance[wide], faces[wide]
+        box = faces[:, 8].astype(np.int64)
+        colours = faces[:, 9:12].astype(np.uint8).tolist()
         # far boxes first, each box's faces together
-        distance = np.minimum(z0 * z0 + x0 * x0, z1 * z1 + x1 * x1)
         first = box.min()
         nearest = np.full(box.max() - first + 1, np.inf)
         np.minimum.at(nearest, box - first, distance)
@@ -299,30 +329,38 @@ class Dashcam:
                 i = -1 - b  # a mover: its top after its sides
                 corners, heights, colours_in = movers
                 top = tuple(min(255, int(c * 1.15) + 10) for c in colours_in[i].tolist())
-                self._draw_top(image, pose, corners[i], float(heights[i]), top)
+                self._draw_top(image, pose, corners[i].tolist(), float(heights[i]), top)
 
-    def _draw_top(self, image: np.ndarray, pose: tuple[float, ...], footprint: np.ndarray,
+    def _draw_top(self, image: np.ndarray, pose: tuple[float, ...], footprint: list[list[float]],
                   height: float, colour: tuple[int, int, int]) -> None:
-        """The top of a box lower than the camera, if it lies in front of it."""
-        cx, cy, fx, fy, rx, ry = pose
-        dx, dy = footprint[:, 0] - cx, footprint[:, 1] - cy
-        z = dx * fx + dy * fy
-        if height >= self.mount_height or z.min() <= self.near:
+        """The top of a box lower than the camera, if it lies in front of it (plain floats:
+        four points are cheaper without numpy)."""
+        if height >= self.mount_height:
             return
-        x = dx * rx + dy * ry
-        f = self.focal
-        pts = np.stack([self.cx - 0.5 + f * x / z, self.cy - 0.5 + f * (self.mount_height - height) / z], axis=1)
-        cv2.fillConvexPoly(image, np.round(pts * SCALE).astype(np.int32), colour, cv2.LINE_8, SHIFT)
+        cx, cy, fx, fy, rx, ry = pose
+        f, u_c, v_c = self.focal, self.cx - 0.5, self.cy - 0.5
+        up = f * (self.mount_height - height)
+        points = []
+        for px, py in footprint:
+            dx, dy = px - cx, py - cy
+            z = dx * fx + dy * fy
+            if z <= self.near:
+                return
+            points.append((round((u_c + f * (dx * rx + dy * ry) / z) * SCALE),
+                           round((v_c + up / z) * SCALE)))
+        cv2.fillConvexPoly(image, np.array(points, np.int32), colour, cv2.LINE_8, SHIFT)
 
 
 _MOVER_SHADE = np.array([1.0, 0.75, 0.9, 0.75])  # front, right side, back, left side
+_QUAD_ENDS = [0, 1, 1, 0]  # which end of a face each corner of its quad is at
+_QUAD_TOP = np.array([0.0, 0.0, 1.0, 1.0])  # which corners are at the face's top
 
 
 def _box_faces(corners: np.ndarray, heights: np.ndarray, colours: np.ndarray, ids: np.ndarray
                ) -> np.ndarray:
     """Faces of clockwise boxes (K, 4, 2) as rows of :attr:`Walls.table` (box ids -1 - ids)."""
     nxt = corners[:, _NEXT]
-    out = np.empty((4 * len(corners), 12))
+    out = np.empty((4 * len(corners), 13))
     out[:, :4] = np.concatenate([corners, nxt], axis=2).reshape(-1, 4)
     ex, ey = out[:, 2] - out[:, 0], out[:, 3] - out[:, 1]
     length = np.maximum(np.hypot(ex, ey), 1e-9)
@@ -331,6 +369,7 @@ def _box_faces(corners: np.ndarray, heights: np.ndarray, colours: np.ndarray, id
     out[:, 7] = np.repeat(heights, 4)
     out[:, 8] = np.repeat(-1 - ids, 4)
     out[:, 9:12] = (colours[:, None, :] * _MOVER_SHADE[None, :, None]).reshape(-1, 3)
+    out[:, 12] = 1.0
     return out
 
 
@@ -369,9 +408,9 @@ class Walls:
                                        y0 + (np.arange(self.ny) + 0.5) * self.CELL), axis=-1)
         distance = point_segment_distance(centres.reshape(-1, 2), self.ends)
         limit = reach + self.CELL / math.sqrt(2)
-        # one row per wall: x0 y0 x1 y1, outward normal, normal . point, height, box, colour
+        # one row per wall: x0 y0 x1 y1, outward normal, normal . point, height, box, colour, 1
         self.table = np.concatenate([self.ends, self.normal, self.offset[:, None], self.height[:, None],
-                                     self.box[:, None], self.colour], axis=1)
+                                     self.box[:, None], self.colour, np.ones((len(self.ends), 1))], axis=1)
         self.cells = [self.table[row <= limit] for row in distance]
 
     def near(self, x: float, y: float) -> np.ndarray:

@@ -20,8 +20,6 @@ from sb3_cv_rl.envs.driving.rendering import (
     BIRDEYE_ROUTE,
     BIRDEYE_VEHICLE,
     BIRDEYE_WALKER,
-    LIDAR_GROUND,
-    LIDAR_KERB,
     SCALE,
     SHIFT,
     VEHICLE_COLOURS,
@@ -178,52 +176,48 @@ class LidarSensor(ImageSensor):
         self.n_rays = config.lidar_rays
         self.route_width = max(1, int(round(1.0 / config.metres_per_pixel)))
         self._angles = np.arange(self.n_rays) * (2 * math.pi / self.n_rays)
-        # ray k in window pixels per metre: forward is up (-row), the car's right is +col
-        self._col_step = -np.sin(self._angles) / config.metres_per_pixel
-        self._row_step = -np.cos(self._angles) / config.metres_per_pixel
+        # ray k's end per metre, in fixed-point window pixels (col, row): forward is up (-row),
+        # the car's right is +col; the rays turn with the car, so these are fixed
+        mpp = config.metres_per_pixel
+        self._steps = np.stack([-np.sin(self._angles) / mpp, -np.cos(self._angles) / mpp], axis=1) * SCALE
         self._every_8th = np.arange(self.n_rays) % 8 == 0
-        flags = np.arange(256)
-        self._kerb_lut = np.where(flags & LIDAR_KERB, 255, 0).astype(np.uint8)
-        self._ground_lut = np.where(flags & LIDAR_GROUND, 255, 0).astype(np.uint8)
-        dot = int(round(0.3 / config.metres_per_pixel))  # hit points about 0.3 m across
+        dot = int(round(0.3 / mpp))  # hit points about 0.3 m across
         self._dot = np.ones((dot, dot), np.uint8) if dot > 1 else None
 
     def observe(self, scene: Scene) -> np.ndarray:
         size = self.config.obs_size
         x, y, heading = scene.ego
-        angles = heading + self._angles
-        distance = scene.world.cast_rays((x, y), angles, self.max_range, scene.agent_segments,
-                                         kerbs=False, backend=self.config.lidar_backend)
+        distance = scene.world.cast_rays((x, y), heading + self._angles, self.max_range,
+                                         scene.agent_segments, kerbs=False,
+                                         backend=self.config.lidar_backend)
         window = scene.window
-        # ray ends in window pixels: polar offsets from the ego turn with the car, so they are
-        # the rays' fixed directions in the window times the distances
-        cols = window.ego_col + distance * self._col_step
-        rows = window.ego_row + distance * self._row_step
+        ends = distance[:, None] * self._steps
+        ends += (window.ego_col * SCALE, window.ego_row * SCALE)
         hit = distance < self.max_range
         # the region the rays reach; away from hits, every 8th ray is enough for its outline
         outline = hit | self._every_8th
         outline[1:] |= hit[:-1]
         outline[:-1] |= hit[1:]
         seen = np.zeros((size, size), np.uint8)
-        polygon = (np.stack([cols[outline], rows[outline]], axis=1) * SCALE).round().astype(np.int32)
-        cv2.fillPoly(seen, [polygon], 255, cv2.LINE_8, SHIFT)
-        # kerbs and drivable ground where the rays reach (kerbs are low: the rays pass over them)
-        flags = cv2.bitwise_and(window.from_raster(scene.raster, scene.raster.lidar, cv2.INTER_NEAREST), seen)
-        obstacles = cv2.LUT(flags, self._kerb_lut)
-        ground = cv2.LUT(flags, self._ground_lut)
-        c, r = cols[hit].round().astype(np.int64), rows[hit].round().astype(np.int64)
-        inside = (c >= 0) & (c < size) & (r >= 0) & (r < size)
+        cv2.fillPoly(seen, [ends[outline].round().astype(np.int32)], 255, cv2.LINE_8, SHIFT)
+        # kerbs (channel 0) and drivable ground (1) where the rays reach (kerbs are low: the
+        # rays pass over them); channel 2 of the raster is empty, for the route
+        lidar = window.from_raster(scene.raster, scene.raster.lidar_channels, cv2.INTER_NEAREST)
+        image = cv2.bitwise_and(lidar, lidar, mask=seen)
+        cr = (ends[hit] * (1.0 / SCALE)).round().astype(np.int64)  # hit pixels (col, row)
+        cr = cr[((cr >= 0) & (cr < size)).all(axis=1)]
         if self._dot is None:
-            obstacles[r[inside], c[inside]] = 255
+            image[cr[:, 1], cr[:, 0], 0] = 255
         else:
             points = np.zeros((size, size), np.uint8)
-            points[r[inside], c[inside]] = 255
-            obstacles |= cv2.dilate(points, self._dot)
-        route = np.zeros((size, size), np.uint8)
+            points[cr[:, 1], cr[:, 0]] = 255
+            image[:, :, 0] |= cv2.dilate(points, self._dot)
         if self.config.display_route:
+            route = np.zeros((size, size), np.uint8)
             cv2.polylines(route, [scene.route_pixels()], False, 255, self.route_width,
                           cv2.LINE_8, SHIFT)
-        return cv2.merge([obstacles, ground, route])
+            image[:, :, 2] = route
+        return image
 
 
 class BirdeyeSensor(ImageSensor):
