@@ -251,21 +251,20 @@ class DrivingEnv(gym.Env):
         """1.0 when a car or walker is in the route's lane at most 15 m ahead (centre to centre,
         measured along the lane)."""
         route, progress = self._route, self._progress
-        lanes, s = self._traffic.lane, self._traffic.s
+        lanes, s = self._traffic.lane.tolist(), self._traffic.s.tolist()  # a few: plain Python
         if self._walkers.count:
             walker_lanes, walker_s = self._walkers.obstacles()[:2]
-            lanes, s = np.concatenate([lanes, walker_lanes]), np.concatenate([s, walker_s])
-        if len(lanes) == 0:
+            lanes, s = lanes + walker_lanes.tolist(), s + walker_s.tolist()
+        if not lanes:
             return 0.0
         position = route.position_at(progress)
         for p in range(position, min(position + 3, len(route.lanes))):
-            offset = route.lane_offsets[p]
-            if offset - progress > VEHICLE_FRONT_DISTANCE:
+            offset = route.lane_offsets[p] - progress
+            if offset > VEHICLE_FRONT_DISTANCE:
                 break
-            on_lane = lanes == route.lanes[p]
-            if on_lane.any():
-                ahead = s[on_lane] + (offset - progress)
-                if np.any((ahead > 0.0) & (ahead <= VEHICLE_FRONT_DISTANCE)):
+            lane = route.lanes[p]
+            for other_lane, other_s in zip(lanes, s):
+                if other_lane == lane and 0.0 < other_s + offset <= VEHICLE_FRONT_DISTANCE:
                     return 1.0
         return 0.0
 

@@ -310,21 +310,32 @@ class RoadNetwork:
         self.connector_exit = np.array([l.successors[0] if l.is_connector else -1 for l in self.lanes])
         self.connector_entry = np.array([l.predecessors[0] if l.is_connector else -1 for l in self.lanes])
         self.speed_limits = np.array([lane.speed_limit for lane in self.lanes])
+        # per point i of flat_points (up to the last): x, y, heading, s, the step's length (at least
+        # 1e-12), and the step to point i + 1 in x, y and heading (wrapped)
+        p, h, fs = self.flat_points, self.flat_headings, self.flat_s
+        self._point_table = np.zeros((len(p), 8))
+        self._point_table[:, :2], self._point_table[:, 2], self._point_table[:, 3] = p, h, fs
+        self._point_table[:-1, 4] = np.maximum(fs[1:] - fs[:-1], 1e-12)
+        self._point_table[-1, 4] = 1.0
+        self._point_table[:-1, 5:7] = p[1:] - p[:-1]
+        self._point_table[:-1, 7] = wrap_angle(h[1:] - h[:-1])
 
     # ------------------------------------------------------------------ queries
     def poses(self, lanes: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """x, y and heading of points ``s`` metres along lanes ``lanes`` (arrays of equal length)."""
+        poses = self.pose_array(lanes, s)
+        return poses[:, 0], poses[:, 1], poses[:, 2]
+
+    def pose_array(self, lanes: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """(N, 3) x, y, heading of points ``s`` metres along lanes ``lanes``: :meth:`poses` as
+        one array, in a few numpy calls (one row of :attr:`_point_table` per point)."""
         s = np.minimum(np.maximum(s, 0.0), self.lane_lengths[lanes])
         g = self.lane_offsets[lanes] + s
         i = np.searchsorted(self.flat_s, g, side="right") - 1
         i = np.minimum(np.maximum(i, self.lane_first_point[lanes]), self.lane_last_point[lanes] - 1)
-        s0 = self.flat_s[i]
-        t = (g - s0) / np.maximum(self.flat_s[i + 1] - s0, 1e-12)
-        p0 = self.flat_points[i]
-        p = p0 + t[:, None] * (self.flat_points[i + 1] - p0)
-        h0 = self.flat_headings[i]
-        heading = h0 + t * wrap_angle(self.flat_headings[i + 1] - h0)
-        return p[:, 0], p[:, 1], heading
+        row = self._point_table[i]
+        t = (g - row[:, 3]) / row[:, 4]
+        return row[:, :3] + t[:, None] * row[:, 5:8]
 
     def static_segments(self) -> tuple[np.ndarray, np.ndarray]:
         """All kerb and building wall segments as (S, 4) [x0, y0, x1, y1] and their kinds

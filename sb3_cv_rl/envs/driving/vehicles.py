@@ -77,6 +77,7 @@ class Traffic:
         self.next_lane = np.zeros(count, dtype=np.int64)  # the connector chosen at the lane's end
         self.reserved = np.full(count, -1, dtype=np.int64)  # connector held, -1 none
         self._lengths = np.full(count, CAR_LENGTH)
+        self._rows = np.arange(count)
         self._holding = False  # whether any car holds a reservation
         self._on_road = ~network.is_connector
         self.poses = np.zeros((count, 3))
@@ -110,8 +111,7 @@ class Traffic:
 
     def _update_poses(self) -> None:
         if self.count:
-            x, y, h = self.network.poses(self.lane, self.s)
-            self.poses = np.stack([x, y, h], axis=1)
+            self.poses = self.network.pose_array(self.lane, self.s)
 
     # ------------------------------------------------------------------ dynamics
     def step(self, dt: float, rng: np.random.Generator, obstacles: tuple[np.ndarray, ...],
@@ -128,21 +128,22 @@ class Traffic:
         lane, s, speed = self.lane, self.s, self.speed
         ob_lane = np.concatenate((lane, obstacles[0]))
         ob_s = np.concatenate((s, obstacles[1]))
-        remaining = net.lane_lengths[lane] - s
+        lane_length = net.lane_lengths[lane]
+        remaining = lane_length - s
         # distance from each car's centre to each obstacle's centre along the car's path: on the
         # same lane ahead, on a lane right after this one, or on the lane after the next connector
         same = ob_lane == lane[:, None]
         along = ob_s - s[:, None]
-        ahead = np.where(same & (along > 0.0), along, np.inf)
+        in_front = same & (along > 0.0)
+        ahead = np.where(in_front, along, np.inf)
         beyond = remaining[:, None] + ob_s
-        after_next = net.connector_exit[self.next_lane]
-        through = np.where(ob_lane == after_next[:, None],
-                           beyond + net.lane_lengths[self.next_lane][:, None], np.inf)
+        next_lane = self.next_lane
+        through = np.where(ob_lane == net.connector_exit[next_lane][:, None],
+                           beyond + net.lane_lengths[next_lane][:, None], np.inf)
         np.minimum(ahead, np.where(net.successor_matrix[lane[:, None], ob_lane], beyond, through),
                    out=ahead)
         leader = ahead.argmin(axis=1)
-        rows = np.arange(self.count)
-        distance = ahead[rows, leader]
+        distance = ahead[self._rows, leader]
         ob_len = np.concatenate((self._lengths, obstacles[3]))
         gap = distance - 0.5 * (CAR_LENGTH + ob_len[leader])
         leader_speed = np.concatenate((speed, obstacles[2]))[leader]
@@ -155,7 +156,7 @@ class Traffic:
         asking = unreserved & (remaining < np.maximum(12.0, speed * speed * (0.5 / IDM_COMFORT_BRAKING) + 8.0))
         if asking.any():
             held = set(self.reserved[self.reserved >= 0].tolist()) | held_by_others
-            first_in_lane = ~np.any(same[:, : self.count] & (along[:, : self.count] > 0.0), axis=1)
+            first_in_lane = ~in_front[:, : self.count].any(axis=1)
             for i in np.flatnonzero(asking & first_in_lane).tolist():
                 wanted = int(self.next_lane[i])
                 if not (net.conflicts[wanted] & held):
@@ -171,13 +172,13 @@ class Traffic:
 
         # slow down for curves: this lane's comfortable speed, and the next's when near it
         limit = net.speed_limits[lane]
-        limit = np.where(remaining < 25.0, np.minimum(limit, net.speed_limits[self.next_lane]), limit)
+        limit = np.where(remaining < 25.0, np.minimum(limit, net.speed_limits[next_lane]), limit)
         desired = np.minimum(self.desired_speed, limit)
         acceleration = idm_acceleration(speed, desired, gap, leader_speed)
         new_speed = np.maximum(speed + acceleration * dt, 0.0)
         self.s = s + (0.5 * dt) * (speed + new_speed)
         self.speed = new_speed
-        if (self.s > net.lane_lengths[lane]).any():
+        if (self.s > lane_length).any():
             self._advance_lanes(rng)
         self._update_poses()
         return self.poses

@@ -163,16 +163,15 @@ class World:
               pose_to: np.ndarray, dt: float, ex: float, ey: float) -> None:
         """Put the bodies near the ego at their poses, moving towards the next ones; park the
         others far outside the town, where they cannot touch anything."""
-        near = (np.abs(pose_from[:, 0] - ex) + np.abs(pose_from[:, 1] - ey) < self.sync_radius).tolist()
-        turning = pose_from.shape[1] == 3
-        for i, is_near in enumerate(near):
+        radius, turning = self.sync_radius, pose_from.shape[1] == 3
+        for i, (p, q) in enumerate(zip(pose_from.tolist(), pose_to.tolist())):  # a few: plain Python
             body = bodies[i]
-            if is_near:
-                x, y = float(pose_from[i, 0]), float(pose_from[i, 1])
+            x, y = p[0], p[1]
+            if abs(x - ex) + abs(y - ey) < radius:
                 body.position = (x, y)
-                body.velocity = ((float(pose_to[i, 0]) - x) / dt, (float(pose_to[i, 1]) - y) / dt)
+                body.velocity = ((q[0] - x) / dt, (q[1] - y) / dt)
                 if turning:
-                    h, h1 = float(pose_from[i, 2]), float(pose_to[i, 2])
+                    h, h1 = p[2], q[2]
                     body.angle = h
                     body.angular_velocity = ((h1 - h + math.pi) % (2 * math.pi) - math.pi) / dt
                 parked[i] = False
