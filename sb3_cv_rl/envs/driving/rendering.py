@@ -221,12 +221,15 @@ class Dashcam:
         self._ground_below_haze = self._ground_from_pixel @ self._below_haze
         self._slope = width / 2 / self.focal + 0.05  # of the field of view's sides, with a margin
         # the face culling matrix (see ``_draw_faces``): rows are the columns of Walls.table,
-        # the entries that depend on the pose are rewritten each frame
-        self._cull = np.zeros((13, 12))
-        self._cull_entries = np.ravel_multi_index(np.array(
-            [(r, c) for c, rows in enumerate([(0, 1, 12), (2, 3, 12)] * 4 + [(4, 5, 6)] * 2
-                                           + [(0, 1, 12), (2, 3, 12)]) for r in rows]).T, (13, 12))
-        self._cull_bounds = np.array([self.near, self.near, -far, -far] + [0.0] * 6)
+        # the entries that depend on the pose are rewritten each frame. Columns 0-7 and 8-15
+        # are the two ends' tests (the last three of each always pass), 16-17 the ends' offsets.
+        self._cull = np.zeros((13, 18))
+        ends = [(0, 1, 12), (2, 3, 12)]
+        entries = [(r, c) for end in (0, 1) for c, rows in zip(range(8 * end, 8 * end + 5),
+                   [ends[end]] * 4 + [(4, 5, 6)]) for r in rows]
+        entries += [(r, 16 + end) for end in (0, 1) for r in ends[end]]
+        self._cull_entries = np.ravel_multi_index(np.array(entries).T, (13, 18))
+        self._cull_bounds = np.array(([self.near, -far, 0.0, 0.0, 0.0] + [-np.inf] * 3) * 2)
 
     def pose(self, x: float, y: float, heading: float) -> tuple[float, float, float, float, float, float]:
         """Camera position (x, y), forward (fx, fy) and right (rx, ry) vectors for an ego pose."""
@@ -282,15 +285,20 @@ class Dashcam:
         s, zc, xc = self._slope, cx * fx + cy * fy, cx * rx + cy * ry
         sfr, sfl, sgr, sgl = s * fx - rx, s * fy - ry, s * fx + rx, s * fy + ry
         self._cull.flat[self._cull_entries] = (
-            fx, fy, -zc, fx, fy, -zc, -fx, -fy, zc, -fx, -fy, zc,
-            sfr, sfl, xc - s * zc, sfr, sfl, xc - s * zc, sgr, sgl, -xc - s * zc, sgr, sgl, -xc - s * zc,
-            cx, cy, -1.0, cx, cy, -1.0, rx, ry, -xc, rx, ry, -xc)
+            # end 0: depth (near), -depth (far), inside the right side, the left side; facing
+            fx, fy, -zc, -fx, -fy, zc, sfr, sfl, xc - s * zc, sgr, sgl, -xc - s * zc, cx, cy, -1.0,
+            # end 1
+            fx, fy, -zc, -fx, -fy, zc, sfr, sfl, xc - s * zc, sgr, sgl, -xc - s * zc, cx, cy, -1.0,
+            # offsets to the right of both ends
+            rx, ry, -xc, rx, ry, -xc)
         culled = faces @ self._cull
-        keep = np.flatnonzero((culled[:, :10] > self._cull_bounds).reshape(-1, 5, 2).any(axis=2).all(axis=1))
+        tests = culled[:, :16] > self._cull_bounds
+        passed = tests[:, :8] | tests[:, 8:]  # (F, 8) bools: one byte each, a uint64 a face
+        keep = (passed.view(np.uint64)[:, 0] == _ALL_TRUE).nonzero()[0]
         if len(keep) == 0:
             return
         culled, faces = culled[keep], faces[keep]
-        z, x = culled[:, 0:2], culled[:, 10:12]  # (K, 2) depth and offset to the right of both ends
+        z, x = culled[:, (0, 8)], culled[:, 16:18]  # (K, 2) depth and offset to the right of both ends
         if (z < self.near).any():  # clip to the near plane
             z0, z1, x0, x1 = z[:, 0], z[:, 1], x[:, 0], x[:, 1]
             with np.errstate(divide="ignore", invalid="ignore"):
@@ -304,13 +312,14 @@ class Dashcam:
         u = quads[:, :, 0]
         np.multiply(x[:, _QUAD_ENDS], w, out=u)
         u += self.cx - 0.5
-        wide = np.flatnonzero(np.abs(u[:, 1] - u[:, 0]) > 0.5)  # faces seen edge-on cover no pixel
+        wide = (np.abs(u[:, 1] - u[:, 0]) > 0.5).nonzero()[0]  # faces seen edge-on cover no pixel
         if len(wide) == 0:
             return
         quads[:, :, 1] = (self.mount_height - faces[:, 7:8] * _QUAD_TOP) * w + (self.cy - 0.5)
         np.clip(quads, -4096.0, 4096.0, out=quads)
         quads = (quads * SCALE).round().astype(np.int32)
-        distance = (z * z + x * x).min(axis=1)
+        distance = z * z + x * x
+        distance = np.minimum(distance[:, 0], distance[:, 1])
         if len(wide) < len(z):
             quads, distance, faces = quads[wide], distance[wide], faces[wide]
         box = faces[:, 8].astype(np.int64)
@@ -352,6 +361,7 @@ class Dashcam:
 
 
 _MOVER_SHADE = np.array([1.0, 0.75, 0.9, 0.75])  # front, right side, back, left side
+_ALL_TRUE = np.frombuffer(np.ones(8, np.bool_).tobytes(), np.uint64)[0]  # eight True bytes
 _QUAD_ENDS = [0, 1, 1, 0]  # which end of a face each corner of its quad is at
 _QUAD_TOP = np.array([0.0, 0.0, 1.0, 1.0])  # which corners are at the face's top
 

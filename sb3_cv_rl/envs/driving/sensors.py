@@ -32,7 +32,7 @@ from sb3_cv_rl.envs.driving.rendering import (
 from sb3_cv_rl.envs.driving.route import Route
 from sb3_cv_rl.envs.driving.world import CAR_LENGTH, CAR_WIDTH, WALKER_RADIUS, World, box_corners
 
-_NEXT = [1, 2, 3, 0]  # the next corner of a box
+_EDGES = [[0, 1], [1, 2], [2, 3], [3, 0]]  # a box's edges, corner to next corner
 
 VEHICLE_HEIGHT = 1.5  # [m]
 WALKER_HEIGHT = 1.8  # [m]
@@ -98,7 +98,7 @@ class Scene:
             return np.zeros((0, 4))
         first = corners[:, 0]
         corners = corners[np.abs(first[:, 0] - self.ego[0]) + np.abs(first[:, 1] - self.ego[1]) < 60.0]
-        return np.concatenate([corners, corners[:, _NEXT]], axis=2).reshape(-1, 4)
+        return corners[:, _EDGES].reshape(-1, 4)  # (x, y) of each corner and of the next
 
     def route_pixels(self) -> np.ndarray:
         """The route from the ego through the waypoints, as fixed-point window coordinates."""
@@ -205,7 +205,8 @@ class LidarSensor(ImageSensor):
         lidar = window.from_raster(scene.raster, scene.raster.lidar_channels, cv2.INTER_NEAREST)
         image = cv2.bitwise_and(lidar, lidar, mask=seen)
         cr = (ends[hit] * (1.0 / SCALE)).round().astype(np.int64)  # hit pixels (col, row)
-        cr = cr[((cr >= 0) & (cr < size)).all(axis=1)]
+        inside = cr.view(np.uint64) < size  # negative coordinates wrap to huge ones
+        cr = cr[inside[:, 0] & inside[:, 1]]
         if self._dot is None:
             image[cr[:, 1], cr[:, 0], 0] = 255
         else:
@@ -284,7 +285,7 @@ class StateSensor(Sensor):
         return spaces.Box(self.low, self.high, dtype=np.float32)
 
     def observe(self, scene: Scene) -> np.ndarray:
-        return np.clip(scene.state, self.low, self.high).astype(np.float32)
+        return np.minimum(np.maximum(scene.state, self.low), self.high, dtype=np.float32)
 
 
 SENSORS: dict[str, type[Sensor]] = {
