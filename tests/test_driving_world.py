@@ -234,6 +234,30 @@ def test_traffic_cars_never_collide_with_each_other(seed):
     assert not np.array_equal(traffic.lane, start_lanes)
 
 
+@pytest.mark.parametrize("town", ["grid", "loop"])
+def test_traffic_step_in_plain_python_equals_the_numpy_one(monkeypatch, town):
+    """Traffic.step runs in plain Python for a few cars; both versions give identical states."""
+    from sb3_cv_rl.envs.driving import vehicles
+
+    def run(plain_limit):
+        monkeypatch.setattr(vehicles, "PLAIN_PYTHON_CARS", plain_limit)
+        env = DrivingEnv(observations=("state",), number_of_vehicles=20, number_of_walkers=6,
+                         town=town)
+        env.reset(seed=3)
+        states = []
+        for step in range(1500):
+            _, _, terminated, truncated, _ = env.step(1 if step % 7 else 5)
+            t = env._traffic
+            states.append(np.concatenate([t.s, t.speed, t.lane, t.next_lane, t.reserved, t.poses.ravel()]))
+            if terminated or truncated:
+                env.reset()
+        return np.array(states)
+
+    numpy_states = run(0)
+    plain_states = run(vehicles.PLAIN_PYTHON_CARS)
+    np.testing.assert_array_equal(plain_states, numpy_states)
+
+
 def test_box_corners_are_a_car():
     corners = box_corners(np.array([1.0]), np.array([2.0]), np.array([math.pi / 2]), CAR_LENGTH, CAR_WIDTH)[0]
     np.testing.assert_allclose(corners[0], [1.0 - CAR_WIDTH / 2, 2.0 + CAR_LENGTH / 2], atol=1e-12)

@@ -310,6 +310,11 @@ class RoadNetwork:
         self.connector_exit = np.array([l.successors[0] if l.is_connector else -1 for l in self.lanes])
         self.connector_entry = np.array([l.predecessors[0] if l.is_connector else -1 for l in self.lanes])
         self.speed_limits = np.array([lane.speed_limit for lane in self.lanes])
+        # the same per lane as plain Python lists, for loops over a few cars: lengths, connector
+        # exits, successor sets, speed limits, whether it is a road lane (not a connector)
+        self.plain_lanes = (self.lane_lengths.tolist(), self.connector_exit.tolist(),
+                            [frozenset(lane.successors) for lane in self.lanes],
+                            self.speed_limits.tolist(), (~self.is_connector).tolist())
         # per point i of flat_points (up to the last): x, y, heading, s, the step's length (at least
         # 1e-12), and the step to point i + 1 in x, y and heading (wrapped)
         p, h, fs = self.flat_points, self.flat_headings, self.flat_s

@@ -27,6 +27,7 @@ IDM_TIME_GAP = 1.2  # [s]
 STOP_LINE = 1.0  # [m] before the end of a lane, where a car without a reservation stops
 LOOKAHEAD = 60.0  # [m] beyond which leaders are ignored
 WALKER_SPEED = 1.4  # [m/s]
+PLAIN_PYTHON_CARS = 24  # up to this many cars, Traffic.step runs in plain Python (faster for a few)
 
 
 @dataclass
@@ -124,6 +125,8 @@ class Traffic:
         """
         if self.count == 0:
             return self.poses
+        if self.count <= PLAIN_PYTHON_CARS:
+            return self._step_plain(dt, rng, obstacles, held_by_others)
         net = self.network
         lane, s, speed = self.lane, self.s, self.speed
         ob_lane = np.concatenate((lane, obstacles[0]))
@@ -179,6 +182,102 @@ class Traffic:
         self.s = s + (0.5 * dt) * (speed + new_speed)
         self.speed = new_speed
         if (self.s > lane_length).any():
+            self._advance_lanes(rng)
+        self._update_poses()
+        return self.poses
+
+    def _step_plain(self, dt: float, rng: np.random.Generator, obstacles: tuple[np.ndarray, ...],
+                    held_by_others: set[int]) -> np.ndarray:
+        """:meth:`step` for a few cars, in plain Python floats: the same rules and the same
+        arithmetic, operation for operation (a test checks that both give identical states),
+        without the fixed cost of some fifty numpy calls on arrays of ten numbers."""
+        net, n = self.network, self.count
+        lengths, exits, successors, limits, on_road = net.plain_lanes
+        lane, s, speed = self.lane.tolist(), self.s.tolist(), self.speed.tolist()
+        next_lane = self.next_lane.tolist()
+        ob_lane = lane + obstacles[0].tolist()
+        ob_s = s + obstacles[1].tolist()
+        ob_speed = speed + obstacles[2].tolist()
+        ob_len = [CAR_LENGTH] * n + obstacles[3].tolist()
+        obstacle_range = range(len(ob_lane))
+        # the nearest thing ahead of each car along its path, as in ``step``
+        remaining, gap, leader_speed, first_in_lane = [], [], [], []
+        for i in range(n):
+            li, si, nl = lane[i], s[i], next_lane[i]
+            rem = lengths[li] - si
+            after, after_length, following = exits[nl], lengths[nl], successors[li]
+            best, leader, first = math.inf, 0, True
+            for j in obstacle_range:
+                lj = ob_lane[j]
+                d = math.inf
+                if lj == li:
+                    along = ob_s[j] - si
+                    if along > 0.0:
+                        d = along
+                        if j < n:
+                            first = False
+                if lj in following:
+                    beyond = rem + ob_s[j]
+                    if beyond < d:
+                        d = beyond
+                elif lj == after:
+                    through = rem + ob_s[j] + after_length
+                    if through < d:
+                        d = through
+                if d < best:
+                    best, leader = d, j
+            remaining.append(rem)
+            gap.append(best - 0.5 * (CAR_LENGTH + ob_len[leader]))
+            leader_speed.append(ob_speed[leader])
+            first_in_lane.append(first)
+
+        # right of way: the first car of a lane near its end asks for its connector
+        if self._holding:
+            self._release()
+        reserved = self.reserved.tolist()
+        held = None
+        for i in range(n):
+            v = speed[i]
+            if (on_road[lane[i]] and reserved[i] < 0 and first_in_lane[i]
+                    and remaining[i] < max(12.0, v * v * (0.5 / IDM_COMFORT_BRAKING) + 8.0)):
+                if held is None:
+                    held = {r for r in reserved if r >= 0} | held_by_others
+                wanted = next_lane[i]
+                if not (net.conflicts[wanted] & held):
+                    reserved[i] = wanted
+                    held.add(wanted)
+                    self._holding = True
+        if held is not None:
+            self.reserved[:] = reserved
+
+        # stop lines, curves, and the Intelligent Driver Model (see ``idm_acceleration``)
+        stop_line = 0.5 * CAR_LENGTH + STOP_LINE
+        gain = 0.5 / math.sqrt(IDM_ACCELERATION * IDM_COMFORT_BRAKING)
+        desired_speed = self.desired_speed.tolist()
+        wanted_gaps, ratios = [], []
+        for i in range(n):
+            rem, li, v = remaining[i], lane[i], speed[i]
+            g, vl = gap[i], leader_speed[i]
+            if on_road[li] and reserved[i] < 0 and rem - stop_line < g:
+                g, vl = rem - stop_line, 0.0
+            limit = limits[li]
+            if rem < 25.0:
+                limit = min(limit, limits[next_lane[i]])
+            wanted_gaps.append((IDM_MIN_GAP + max(0.0, v * (IDM_TIME_GAP + (v - vl) * gain))) / max(g, 0.1))
+            ratios.append(v / max(min(desired_speed[i], limit), 0.1))
+        free = (np.array(ratios) ** 4).tolist()  # numpy's power, as ``idm_acceleration``'s
+        new_s, new_speed = [], []
+        half_dt = 0.5 * dt
+        for i in range(n):
+            v, w = speed[i], wanted_gaps[i]
+            acceleration = IDM_ACCELERATION * (1.0 - free[i] - w * w)
+            acceleration = min(max(acceleration, -IDM_MAX_BRAKING), IDM_ACCELERATION)
+            v1 = max(v + acceleration * dt, 0.0)
+            new_speed.append(v1)
+            new_s.append(s[i] + half_dt * (v + v1))
+        self.s = np.array(new_s)
+        self.speed = np.array(new_speed)
+        if any(new_s[i] > lengths[lane[i]] for i in range(n)):
             self._advance_lanes(rng)
         self._update_poses()
         return self.poses
