@@ -222,14 +222,15 @@ class Dashcam:
         self._slope = width / 2 / self.focal + 0.05  # of the field of view's sides, with a margin
         # the face culling matrix (see ``_draw_faces``): rows are the columns of Walls.table,
         # the entries that depend on the pose are rewritten each frame. Columns 0-7 and 8-15
-        # are the two ends' tests (the last three of each always pass), 16-17 the ends' offsets.
-        self._cull = np.zeros((13, 18))
+        # are the two ends' tests (the last three of each always pass: a constant 1), 16-17
+        # the ends' offsets to the right, 18-19 their depths.
+        self._cull = np.zeros((13, 20))
         ends = [(0, 1, 12), (2, 3, 12)]
         entries = [(r, c) for end in (0, 1) for c, rows in zip(range(8 * end, 8 * end + 5),
                    [ends[end]] * 4 + [(4, 5, 6)]) for r in rows]
-        entries += [(r, 16 + end) for end in (0, 1) for r in ends[end]]
-        self._cull_entries = np.ravel_multi_index(np.array(entries).T, (13, 18))
-        self._cull_bounds = np.array(([self.near, -far, 0.0, 0.0, 0.0] + [-np.inf] * 3) * 2)
+        entries += [(r, c + end) for c in (16, 18) for end in (0, 1) for r in ends[end]]
+        self._cull_entries = np.ravel_multi_index(np.array(entries).T, (13, 20))
+        self._cull[12, [5, 6, 7, 13, 14, 15]] = 1.0
 
     def pose(self, x: float, y: float, heading: float) -> tuple[float, float, float, float, float, float]:
         """Camera position (x, y), forward (fx, fy) and right (rx, ry) vectors for an ego pose."""
@@ -278,39 +279,41 @@ class Dashcam:
         far to near, box by box. ``faces`` has the layout of :attr:`Walls.table`; box ids are
         building indices, or -1 - index for movers."""
         cx, cy, fx, fy, rx, ry = pose
-        # One matrix product gives per face the ten numbers of the culling test (both ends'
-        # depth beyond the near plane and short of ``far``, inside the field of view's sides;
-        # the camera outside the face) and both ends' offsets x; a face is kept when each of
-        # the five tests holds for at least one of its pair of columns.
-        s, zc, xc = self._slope, cx * fx + cy * fy, cx * rx + cy * ry
+        # One matrix product gives per face the ten numbers of the culling test, each to be
+        # positive (both ends' depth beyond the near plane and short of ``far``, inside the
+        # field of view's sides; the camera outside the face), and both ends' offsets x and
+        # depths z; a face is kept when each of the five tests holds at one end at least.
+        s, zc, xc, near, far = self._slope, cx * fx + cy * fy, cx * rx + cy * ry, self.near, self.far
         sfr, sfl, sgr, sgl = s * fx - rx, s * fy - ry, s * fx + rx, s * fy + ry
         self._cull.flat[self._cull_entries] = (
-            # end 0: depth (near), -depth (far), inside the right side, the left side; facing
-            fx, fy, -zc, -fx, -fy, zc, sfr, sfl, xc - s * zc, sgr, sgl, -xc - s * zc, cx, cy, -1.0,
+            # end 0: depth - near, far - depth, inside the right side, the left side; facing
+            fx, fy, -zc - near, -fx, -fy, zc + far, sfr, sfl, xc - s * zc, sgr, sgl, -xc - s * zc,
+            cx, cy, -1.0,
             # end 1
-            fx, fy, -zc, -fx, -fy, zc, sfr, sfl, xc - s * zc, sgr, sgl, -xc - s * zc, cx, cy, -1.0,
-            # offsets to the right of both ends
-            rx, ry, -xc, rx, ry, -xc)
+            fx, fy, -zc - near, -fx, -fy, zc + far, sfr, sfl, xc - s * zc, sgr, sgl, -xc - s * zc,
+            cx, cy, -1.0,
+            # offsets to the right, and depths, of both ends
+            rx, ry, -xc, rx, ry, -xc, fx, fy, -zc, fx, fy, -zc)
         culled = faces @ self._cull
-        tests = culled[:, :16] > self._cull_bounds
-        passed = tests[:, :8] | tests[:, 8:]  # (F, 8) bools: one byte each, a uint64 a face
+        tests = culled > 0.0
+        passed = tests[:, :8] | tests[:, 8:16]  # (F, 8) bools: one byte each, a uint64 a face
         keep = (passed.view(np.uint64)[:, 0] == _ALL_TRUE).nonzero()[0]
         if len(keep) == 0:
             return
-        culled, faces = culled[keep], faces[keep]
-        z, x = culled[:, (0, 8)], culled[:, 16:18]  # (K, 2) depth and offset to the right of both ends
-        if (z < self.near).any():  # clip to the near plane
+        culled, faces = culled.take(keep, axis=0), faces.take(keep, axis=0)
+        x, z = culled[:, 16:18], culled[:, 18:20]  # (K, 2) offset to the right and depth of both ends
+        if (z < near).any():  # clip to the near plane
             z0, z1, x0, x1 = z[:, 0], z[:, 1], x[:, 0], x[:, 1]
             with np.errstate(divide="ignore", invalid="ignore"):
-                t0 = np.where(z0 < self.near, (self.near - z0) / (z1 - z0), 0.0)
-                t1 = np.where(z1 < self.near, (self.near - z1) / (z0 - z1), 0.0)
+                t0 = np.where(z0 < near, (near - z0) / (z1 - z0), 0.0)
+                t1 = np.where(z1 < near, (near - z1) / (z0 - z1), 0.0)
             z = np.stack([z0 + t0 * (z1 - z0), z1 + t1 * (z0 - z1)], axis=1)
             x = np.stack([x0 + t0 * (x1 - x0), x1 + t1 * (x0 - x1)], axis=1)
         # quad corners: bottom of end 0, bottom of end 1, top of end 1, top of end 0
-        w = (self.focal / z)[:, _QUAD_ENDS]
+        w = (self.focal / z).take(_QUAD_ENDS, axis=1)
         quads = np.empty((len(z), 4, 2))
         u = quads[:, :, 0]
-        np.multiply(x[:, _QUAD_ENDS], w, out=u)
+        np.multiply(x.take(_QUAD_ENDS, axis=1), w, out=u)
         u += self.cx - 0.5
         wide = (np.abs(u[:, 1] - u[:, 0]) > 0.5).nonzero()[0]  # faces seen edge-on cover no pixel
         if len(wide) == 0:
@@ -322,14 +325,14 @@ class Dashcam:
         distance = np.minimum(distance[:, 0], distance[:, 1])
         if len(wide) < len(z):
             quads, distance, faces = quads[wide], distance[wide], faces[wide]
-        box = faces[:, 8].astype(np.int64)
+        boxes = faces[:, 8].astype(np.int64).tolist()
         colours = faces[:, 9:12].astype(np.uint8).tolist()
-        # far boxes first, each box's faces together
-        first = box.min()
-        nearest = np.full(box.max() - first + 1, np.inf)
-        np.minimum.at(nearest, box - first, distance)
-        order = np.lexsort((box, -nearest[box - first])).tolist()
-        boxes = box.tolist()
+        # far boxes first (by their nearest face), each box's faces together, in table order
+        nearest: dict[int, float] = {}
+        for b, d in zip(boxes, distance.tolist()):
+            if d < nearest.get(b, math.inf):
+                nearest[b] = d
+        order = sorted(range(len(boxes)), key=lambda k: (-nearest[boxes[k]], boxes[k]))
         last = len(order) - 1
         for n, k in enumerate(order):
             cv2.fillConvexPoly(image, quads[k], colours[k], cv2.LINE_8, SHIFT)
@@ -362,7 +365,7 @@ class Dashcam:
 
 _MOVER_SHADE = np.array([1.0, 0.75, 0.9, 0.75])  # front, right side, back, left side
 _ALL_TRUE = np.frombuffer(np.ones(8, np.bool_).tobytes(), np.uint64)[0]  # eight True bytes
-_QUAD_ENDS = [0, 1, 1, 0]  # which end of a face each corner of its quad is at
+_QUAD_ENDS = np.array([0, 1, 1, 0])  # which end of a face each corner of its quad is at
 _QUAD_TOP = np.array([0.0, 0.0, 1.0, 1.0])  # which corners are at the face's top
 
 

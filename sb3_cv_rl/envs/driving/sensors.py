@@ -175,11 +175,11 @@ class LidarSensor(ImageSensor):
         self.max_range = math.hypot(max(ahead, config.d_behind), config.obs_range / 2)
         self.n_rays = config.lidar_rays
         self.route_width = max(1, int(round(1.0 / config.metres_per_pixel)))
-        self._angles = np.arange(self.n_rays) * (2 * math.pi / self.n_rays)
+        angles = np.arange(self.n_rays) * (2 * math.pi / self.n_rays)  # from the car's heading
         # ray k's end per metre, in fixed-point window pixels (col, row): forward is up (-row),
         # the car's right is +col; the rays turn with the car, so these are fixed
         mpp = config.metres_per_pixel
-        self._steps = np.stack([-np.sin(self._angles) / mpp, -np.cos(self._angles) / mpp], axis=1) * SCALE
+        self._steps = np.stack([-np.sin(angles) / mpp, -np.cos(angles) / mpp], axis=1) * SCALE
         self._every_8th = np.arange(self.n_rays) % 8 == 0
         dot = int(round(0.3 / mpp))  # hit points about 0.3 m across
         self._dot = np.ones((dot, dot), np.uint8) if dot > 1 else None
@@ -187,7 +187,7 @@ class LidarSensor(ImageSensor):
     def observe(self, scene: Scene) -> np.ndarray:
         size = self.config.obs_size
         x, y, heading = scene.ego
-        distance = scene.world.cast_rays((x, y), heading + self._angles, self.max_range,
+        distance = scene.world.cast_rays((x, y), heading, self.n_rays, self.max_range,
                                          scene.agent_segments, kerbs=False,
                                          backend=self.config.lidar_backend)
         window = scene.window
@@ -263,9 +263,8 @@ class LidarScanSensor(Sensor):
     def observe(self, scene: Scene) -> np.ndarray:
         c = self.config
         x, y, heading = scene.ego
-        angles = heading + np.arange(c.lidar_scan_beams) * (2 * math.pi / c.lidar_scan_beams)
-        distance = scene.world.cast_rays((x, y), angles, c.lidar_scan_range, scene.agent_segments,
-                                         kerbs=True, backend=c.lidar_backend)
+        distance = scene.world.cast_rays((x, y), heading, c.lidar_scan_beams, c.lidar_scan_range,
+                                         scene.agent_segments, kerbs=True, backend=c.lidar_backend)
         return (distance / c.lidar_scan_range).astype(np.float32)
 
 

@@ -212,9 +212,9 @@ class World:
         cells = [segments[row <= reach] for row in d]
         return (ny, nx), cells
 
-    def cast_rays(self, origin: tuple[float, float], angles: np.ndarray, max_range: float,
+    def cast_rays(self, origin: tuple[float, float], first_angle: float, n_rays: int, max_range: float,
                   agent_segments: np.ndarray, kerbs: bool = True, backend: str = "numpy") -> np.ndarray:
-        """Distance along each ray (world angles ``angles``, evenly spaced over 2 pi, increasing)
+        """Distance along each of ``n_rays`` rays (world angles ``first_angle + k * 2 pi / n_rays``)
         to the first building, car or walker (and kerb, if ``kerbs``), or ``max_range``.
 
         :param agent_segments: (A, 4) outline segments of the other cars and walkers.
@@ -223,12 +223,13 @@ class World:
         :param backend: ``numpy`` (vectorised) or ``pymunk`` (``segment_query_first`` per ray).
         """
         if backend == "pymunk":
+            angles = first_angle + np.arange(n_rays) * (2 * math.pi / n_rays)
             return self._cast_rays_pymunk(origin, angles, max_range,
                                           LOW_RAY_FILTER if kerbs else HIGH_RAY_FILTER)
         segments = self.nearby_segments(origin[0], origin[1], max_range, kerbs)
         if len(agent_segments):
             segments = np.concatenate([segments, agent_segments])
-        return cast_rays(origin, float(angles[0]), len(angles), max_range, segments)
+        return cast_rays(origin, first_angle, n_rays, max_range, segments)
 
     def _cast_rays_pymunk(self, origin: tuple[float, float], angles: np.ndarray,
                           max_range: float, shape_filter: pymunk.ShapeFilter) -> np.ndarray:
@@ -294,9 +295,10 @@ def cast_rays(origin: tuple[float, float], first_angle: float, n_rays: int, max_
     total = int(counts.sum())
     if total == 0:
         return out
-    seg = np.repeat(_INDEX[:n_segments] if n_segments <= len(_INDEX) else np.arange(n_segments), counts)
+    index = _INDEX if max(n_segments, total) <= len(_INDEX) else np.arange(max(n_segments, total))
+    seg = index[:n_segments].repeat(counts)
     # ray index of each (segment, ray) pair: k0 of its segment plus its rank within the segment
-    k = np.arange(total) - np.repeat(np.cumsum(counts) - counts - k0.astype(np.int64), counts)
+    k = index[:total] - (counts.cumsum() - counts - k0.astype(np.int64)).repeat(counts)
     ray = k % n_rays
     cos_k, sin_k = _ray_units(n_rays)
     cf, sf = math.cos(first_angle), math.sin(first_angle)
@@ -304,7 +306,8 @@ def cast_rays(origin: tuple[float, float], first_angle: float, n_rays: int, max_
     dx = cos_r * cf - sin_r * sf  # the rays' world directions
     dy = sin_r * cf + cos_r * sf
     den = dx * ey[seg] - dy * ex[seg]
-    t = np.divide((x0 * ey - y0 * ex)[seg], den, out=np.full(total, np.inf), where=den != 0.0)
-    t[~(t > 0)] = np.inf
+    num = (x0 * ey - y0 * ex)[seg]
+    # t = num / den, kept only ahead of the origin (t > 0: num and den of one sign, neither 0)
+    t = np.divide(num, den, out=np.full(total, np.inf), where=num * den > 0.0)
     np.minimum.at(out, ray, t)
     return out
