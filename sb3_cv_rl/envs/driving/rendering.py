@@ -159,6 +159,12 @@ class EgoWindow:
         self._fixed: np.ndarray | None = None
 
     @property
+    def fixed_affine(self) -> tuple[float, float, float, float, float, float]:
+        """(m00, m01, m10, m11, c0, c1): :meth:`fixed` as plain floats, col = x m00 + y m10 + c0,
+        row = x m01 + y m11 + c1 (before rounding)."""
+        return tuple(v * SCALE for v in self._affine)
+
+    @property
     def _fixed_affine(self) -> np.ndarray:
         """(3, 2): rows 0-1 the matrix, row 2 the offset, of :meth:`fixed`."""
         if self._fixed is None:
@@ -262,10 +268,13 @@ class Dashcam:
         faces = walls.near(cx, cy)
         movers = None
         if len(corners):
-            dx, dy = corners[:, 0, 0] - cx, corners[:, 0, 1] - cy
-            near = np.flatnonzero((dx * fx + dy * fy > -6.0)
-                                  & (np.abs(dx) + np.abs(dy) < self.mover_reach))
-            if len(near):
+            near = []  # the movers ahead and within reach (a few: plain Python)
+            for i, (px, py) in enumerate(corners[:, 0].tolist()):
+                dx, dy = px - cx, py - cy
+                if dx * fx + dy * fy > -6.0 and abs(dx) + abs(dy) < self.mover_reach:
+                    near.append(i)
+            if near:
+                near = np.array(near)
                 movers = (corners, heights, colours)
                 faces = np.concatenate([faces, _box_faces(corners[near], heights[near],
                                                           colours[near], near)])

@@ -315,6 +315,7 @@ class RoadNetwork:
         self.plain_lanes = (self.lane_lengths.tolist(), self.connector_exit.tolist(),
                             [frozenset(lane.successors) for lane in self.lanes],
                             self.speed_limits.tolist(), (~self.is_connector).tolist())
+        self.plain_connector_entry = self.connector_entry.tolist()
         # per point i of flat_points (up to the last): x, y, heading, s, the step's length (at least
         # 1e-12), and the step to point i + 1 in x, y and heading (wrapped)
         p, h, fs = self.flat_points, self.flat_headings, self.flat_s

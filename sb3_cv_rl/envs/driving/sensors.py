@@ -32,7 +32,7 @@ from sb3_cv_rl.envs.driving.rendering import (
 from sb3_cv_rl.envs.driving.route import Route
 from sb3_cv_rl.envs.driving.world import CAR_LENGTH, CAR_WIDTH, WALKER_RADIUS, World, box_corners
 
-_EDGES = [[0, 1], [1, 2], [2, 3], [3, 0]]  # a box's edges, corner to next corner
+_EDGES = np.array([[0, 1], [1, 2], [2, 3], [3, 0]])  # a box's edges, corner to next corner
 
 VEHICLE_HEIGHT = 1.5  # [m]
 WALKER_HEIGHT = 1.8  # [m]
@@ -96,16 +96,18 @@ class Scene:
             corners = np.concatenate([corners, self.walker_corners])
         if len(corners) == 0:
             return np.zeros((0, 4))
-        first = corners[:, 0]
-        corners = corners[np.abs(first[:, 0] - self.ego[0]) + np.abs(first[:, 1] - self.ego[1]) < 60.0]
-        return corners[:, _EDGES].reshape(-1, 4)  # (x, y) of each corner and of the next
+        ex, ey = self.ego[0], self.ego[1]
+        near = [i for i, (x, y) in enumerate(corners[:, 0].tolist()) if abs(x - ex) + abs(y - ey) < 60.0]
+        # (x, y) of each corner and of the next
+        return corners.take(near, axis=0).take(_EDGES, axis=1).reshape(-1, 4)
 
     def route_pixels(self) -> np.ndarray:
-        """The route from the ego through the waypoints, as fixed-point window coordinates."""
-        points = np.empty((len(self.waypoints) + 1, 2))
-        points[0] = self.ego[:2]
-        points[1:] = self.waypoints[:, :2]
-        return self.window.fixed(points)
+        """The route from the ego through the waypoints, as fixed-point window coordinates
+        (a dozen points: plain Python, then one array)."""
+        m00, m01, m10, m11, c0, c1 = self.window.fixed_affine
+        points = [self.ego[:2]] + self.waypoints[:, :2].tolist()
+        return np.array([(round(x * m00 + y * m10 + c0), round(x * m01 + y * m11 + c1))
+                         for x, y in points], np.int32)
 
 
 class Sensor:

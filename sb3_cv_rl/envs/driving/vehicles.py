@@ -231,10 +231,17 @@ class Traffic:
             leader_speed.append(ob_speed[leader])
             first_in_lane.append(first)
 
-        # right of way: the first car of a lane near its end asks for its connector
-        if self._holding:
-            self._release()
+        # right of way: reservations are given back (as ``_release`` does), then the first car
+        # of a lane near its end asks for its connector
         reserved = self.reserved.tolist()
+        changed = False
+        if self._holding:
+            self._holding = any(r >= 0 for r in reserved)
+            entries, clear_s = net.plain_connector_entry, 0.5 * CAR_LENGTH + 1.0
+            for i, r in enumerate(reserved):
+                if r >= 0 and on_road[lane[i]] and lane[i] != entries[r] and s[i] > clear_s:
+                    reserved[i] = -1
+                    changed = True
         held = None
         for i in range(n):
             v = speed[i]
@@ -247,7 +254,7 @@ class Traffic:
                     reserved[i] = wanted
                     held.add(wanted)
                     self._holding = True
-        if held is not None:
+        if changed or held is not None:
             self.reserved[:] = reserved
 
         # stop lines, curves, and the Intelligent Driver Model (see ``idm_acceleration``)
