@@ -159,12 +159,6 @@ class EgoWindow:
         self._fixed: np.ndarray | None = None
 
     @property
-    def fixed_affine(self) -> tuple[float, float, float, float, float, float]:
-        """(m00, m01, m10, m11, c0, c1): :meth:`fixed` as plain floats, col = x m00 + y m10 + c0,
-        row = x m01 + y m11 + c1 (before rounding)."""
-        return tuple(v * SCALE for v in self._affine)
-
-    @property
     def _fixed_affine(self) -> np.ndarray:
         """(3, 2): rows 0-1 the matrix, row 2 the offset, of :meth:`fixed`."""
         if self._fixed is None:

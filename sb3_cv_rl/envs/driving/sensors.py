@@ -102,12 +102,11 @@ class Scene:
         return corners.take(near, axis=0).take(_EDGES, axis=1).reshape(-1, 4)
 
     def route_pixels(self) -> np.ndarray:
-        """The route from the ego through the waypoints, as fixed-point window coordinates
-        (a dozen points: plain Python, then one array)."""
-        m00, m01, m10, m11, c0, c1 = self.window.fixed_affine
-        points = [self.ego[:2]] + self.waypoints[:, :2].tolist()
-        return np.array([(round(x * m00 + y * m10 + c0), round(x * m01 + y * m11 + c1))
-                         for x, y in points], np.int32)
+        """The route from the ego through the waypoints, as fixed-point window coordinates."""
+        points = np.empty((len(self.waypoints) + 1, 2))
+        points[0] = self.ego[:2]
+        points[1:] = self.waypoints[:, :2]
+        return self.window.fixed(points)
 
 
 class Sensor:
@@ -203,9 +202,15 @@ class LidarSensor(ImageSensor):
         seen = np.zeros((size, size), np.uint8)
         cv2.fillPoly(seen, [ends[outline].round().astype(np.int32)], 255, cv2.LINE_8, SHIFT)
         # kerbs (channel 0) and drivable ground (1) where the rays reach (kerbs are low: the
-        # rays pass over them); channel 2 of the raster is empty, for the route
+        # rays pass over them); the raster's channel 2 is empty, the route is drawn there first
         lidar = window.from_raster(scene.raster, scene.raster.lidar_channels, cv2.INTER_NEAREST)
-        image = cv2.bitwise_and(lidar, lidar, mask=seen)
+        if self.config.display_route:
+            image = np.zeros((size, size, 3), np.uint8)
+            cv2.polylines(image, [scene.route_pixels()], False, (0, 0, 255), self.route_width,
+                          cv2.LINE_8, SHIFT)
+            cv2.bitwise_or(lidar, image, dst=image, mask=seen)  # outside ``seen`` the route alone
+        else:
+            image = cv2.bitwise_and(lidar, lidar, mask=seen)
         cr = (ends[hit] * (1.0 / SCALE)).round().astype(np.int64)  # hit pixels (col, row)
         inside = cr.view(np.uint64) < size  # negative coordinates wrap to huge ones
         cr = cr[inside[:, 0] & inside[:, 1]]
@@ -215,11 +220,6 @@ class LidarSensor(ImageSensor):
             points = np.zeros((size, size), np.uint8)
             points[cr[:, 1], cr[:, 0]] = 255
             image[:, :, 0] |= cv2.dilate(points, self._dot)
-        if self.config.display_route:
-            route = np.zeros((size, size), np.uint8)
-            cv2.polylines(route, [scene.route_pixels()], False, 255, self.route_width,
-                          cv2.LINE_8, SHIFT)
-            image[:, :, 2] = route
         return image
 
 
