@@ -254,16 +254,7 @@ def point_segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarr
     return np.hypot(*(points[:, None, :] - closest).transpose(2, 0, 1))
 
 
-_RAY_UNITS: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # per ray count: cos, sin of k * 2 pi / n
 _INDEX = np.arange(4096)  # sliced instead of a new np.arange per call
-
-
-def _ray_units(n_rays: int) -> tuple[np.ndarray, np.ndarray]:
-    units = _RAY_UNITS.get(n_rays)
-    if units is None:
-        angles = np.arange(n_rays) * (2 * math.pi / n_rays)
-        units = _RAY_UNITS[n_rays] = (np.cos(angles), np.sin(angles))
-    return units
 
 
 def cast_rays(origin: tuple[float, float], first_angle: float, n_rays: int, max_range: float,
@@ -300,11 +291,8 @@ def cast_rays(origin: tuple[float, float], first_angle: float, n_rays: int, max_
     # ray index of each (segment, ray) pair: k0 of its segment plus its rank within the segment
     k = index[:total] - (counts.cumsum() - counts - k0.astype(np.int64)).repeat(counts)
     ray = k % n_rays
-    cos_k, sin_k = _ray_units(n_rays)
-    cf, sf = math.cos(first_angle), math.sin(first_angle)
-    cos_r, sin_r = cos_k[ray], sin_k[ray]
-    dx = cos_r * cf - sin_r * sf  # the rays' world directions
-    dy = sin_r * cf + cos_r * sf
+    angle = first_angle + ray * step  # of each pair's ray
+    dx, dy = np.cos(angle), np.sin(angle)
     den = dx * ey[seg] - dy * ex[seg]
     num = (x0 * ey - y0 * ex)[seg]
     # t = num / den, kept only ahead of the origin (t > 0: num and den of one sign, neither 0)
