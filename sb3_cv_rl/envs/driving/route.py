@@ -59,6 +59,9 @@ class Route:
         self._inv_len2 = 1.0 / np.maximum(self._ex**2 + self._ey**2, 1e-12)
         self._inv_step = 1.0 / np.maximum(steps, 1e-12)
         self._step_vectors = np.diff(self.points, axis=0)
+        self._segments_plain = (self._ax.tolist(), self._ay.tolist(), self._ex.tolist(),
+                                self._ey.tolist(), self._inv_len2.tolist())
+        self._headings_list = self.headings.tolist()
         self._waypoint_tables: dict[float, np.ndarray] = {}
 
     @classmethod
@@ -109,15 +112,19 @@ class Route:
         """:meth:`project` for one point: (progress, lateral distance, route heading)."""
         i0 = max(bisect.bisect_right(self._s_list, s_from) - 1, 0)
         i1 = min(max(bisect.bisect_left(self._s_list, s_to) + 1, i0 + 1), len(self._s_list) - 1)
-        rx, ry = x - self._ax[i0:i1], y - self._ay[i0:i1]
-        ex, ey = self._ex[i0:i1], self._ey[i0:i1]
-        t = np.minimum(np.maximum((rx * ex + ry * ey) * self._inv_len2[i0:i1], 0.0), 1.0)
-        dx, dy = rx - t * ex, ry - t * ey
-        best = int(np.argmin(dx * dx + dy * dy))
-        seg, tb = i0 + best, float(t[best])
-        h0 = float(self.headings[seg])
-        heading = h0 + tb * float(wrap_angle(float(self.headings[seg + 1]) - h0))
-        ox, oy = float(dx[best]), float(dy[best])
+        # a dozen segments: plain Python floats (the same arithmetic as ``project``'s numpy)
+        ax, ay, ex, ey, inv = self._segments_plain
+        best, seg, tb, ox, oy = math.inf, i0, 0.0, 0.0, 0.0
+        for i in range(i0, i1):
+            rx, ry = x - ax[i], y - ay[i]
+            t = (rx * ex[i] + ry * ey[i]) * inv[i]
+            t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+            dx, dy = rx - t * ex[i], ry - t * ey[i]
+            d2 = dx * dx + dy * dy
+            if d2 < best:
+                best, seg, tb, ox, oy = d2, i, t, dx, dy
+        h0 = self._headings_list[seg]
+        heading = h0 + tb * float(wrap_angle(self._headings_list[seg + 1] - h0))
         lateral = ox * math.sin(heading) - oy * math.cos(heading)
         s = self._s_list[seg] + tb * (self._s_list[seg + 1] - self._s_list[seg])
         return s, lateral, heading
