@@ -199,33 +199,37 @@ class Traffic:
         ob_s = s + obstacles[1].tolist()
         ob_speed = speed + obstacles[2].tolist()
         ob_len = [CAR_LENGTH] * n + obstacles[3].tolist()
-        obstacle_range = range(len(ob_lane))
-        # the nearest thing ahead of each car along its path, as in ``step``
+        # the obstacles by lane: a car looks only at the lanes on its path
+        by_lane: dict[int, list[tuple[int, float]]] = {}
+        for j, (lj, sj) in enumerate(zip(ob_lane, ob_s)):
+            by_lane.setdefault(lj, []).append((j, sj))
+        # the nearest thing ahead of each car along its path, as in ``step`` (ties: the lowest
+        # obstacle index, as argmin's)
         remaining, gap, leader_speed, first_in_lane = [], [], [], []
         for i in range(n):
             li, si, nl = lane[i], s[i], next_lane[i]
             rem = lengths[li] - si
             after, after_length, following = exits[nl], lengths[nl], successors[li]
             best, leader, first = math.inf, 0, True
-            for j in obstacle_range:
-                lj = ob_lane[j]
-                d = math.inf
-                if lj == li:
-                    along = ob_s[j] - si
-                    if along > 0.0:
-                        d = along
-                        if j < n:
-                            first = False
-                if lj in following:
-                    beyond = rem + ob_s[j]
-                    if beyond < d:
-                        d = beyond
-                elif lj == after:
-                    through = rem + ob_s[j] + after_length
-                    if through < d:
-                        d = through
-                if d < best:
-                    best, leader = d, j
+            for path_lane in (li, after, *following):
+                for j, sj in by_lane.get(path_lane, ()):
+                    d = math.inf
+                    if path_lane == li:
+                        along = sj - si
+                        if along > 0.0:
+                            d = along
+                            if j < n:
+                                first = False
+                    if path_lane in following:
+                        beyond = rem + sj
+                        if beyond < d:
+                            d = beyond
+                    elif path_lane == after:
+                        through = rem + sj + after_length
+                        if through < d:
+                            d = through
+                    if d < best or (d == best and j < leader):
+                        best, leader = d, j
             remaining.append(rem)
             gap.append(best - 0.5 * (CAR_LENGTH + ob_len[leader]))
             leader_speed.append(ob_speed[leader])
