@@ -375,21 +375,24 @@ _QUAD_TOP = np.array([0.0, 0.0, 1.0, 1.0])  # which corners are at the face's to
 def _box_faces(corners: np.ndarray, heights: np.ndarray, colours: np.ndarray, ids: np.ndarray
                ) -> np.ndarray:
     """Faces of clockwise boxes (K, 4, 2) as rows of :attr:`Walls.table` (box ids -1 - ids)."""
-    nxt = corners[:, _NEXT]
-    out = np.empty((4 * len(corners), 13))
-    out[:, :4] = np.concatenate([corners, nxt], axis=2).reshape(-1, 4)
-    ex, ey = out[:, 2] - out[:, 0], out[:, 3] - out[:, 1]
+    out = np.empty((len(corners), 4, 13))
+    out[:, :, 0:2] = corners
+    nxt = out[:, :, 2:4]
+    nxt[...] = corners.take(_NEXT_INDEX, axis=1)
+    edge = nxt - corners
+    ex, ey = edge[:, :, 0], edge[:, :, 1]
     length = np.maximum(np.hypot(ex, ey), 1e-9)
-    out[:, 4], out[:, 5] = -ey / length, ex / length  # clockwise: outward is to the left
-    out[:, 6] = out[:, 4] * out[:, 0] + out[:, 5] * out[:, 1]
-    out[:, 7] = np.repeat(heights, 4)
-    out[:, 8] = np.repeat(-1 - ids, 4)
-    out[:, 9:12] = (colours[:, None, :] * _MOVER_SHADE[None, :, None]).reshape(-1, 3)
-    out[:, 12] = 1.0
-    return out
+    out[:, :, 4], out[:, :, 5] = -ey / length, ex / length  # clockwise: outward is to the left
+    out[:, :, 6] = out[:, :, 4] * corners[:, :, 0] + out[:, :, 5] * corners[:, :, 1]
+    out[:, :, 7] = heights[:, None]
+    out[:, :, 8] = (-1 - ids)[:, None]
+    out[:, :, 9:12] = colours[:, None, :] * _MOVER_SHADE[None, :, None]
+    out[:, :, 12] = 1.0
+    return out.reshape(-1, 13)
 
 
 _NEXT = [1, 2, 3, 0]  # the next corner of a box
+_NEXT_INDEX = np.array(_NEXT)
 
 
 class Walls:
