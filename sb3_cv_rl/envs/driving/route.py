@@ -118,7 +118,7 @@ class Route:
         for i in range(i0, i1):
             rx, ry = x - ax[i], y - ay[i]
             t = (rx * ex[i] + ry * ey[i]) * inv[i]
-            t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+            t = min(max(t, 0.0), 1.0)
             dx, dy = rx - t * ex[i], ry - t * ey[i]
             d2 = dx * dx + dy * dy
             if d2 < best:

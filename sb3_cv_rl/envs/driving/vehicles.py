@@ -221,13 +221,9 @@ class Traffic:
                             if j < n:
                                 first = False
                     if path_lane in following:
-                        beyond = rem + sj
-                        if beyond < d:
-                            d = beyond
+                        d = min(d, rem + sj)
                     elif path_lane == after:
-                        through = rem + sj + after_length
-                        if through < d:
-                            d = through
+                        d = min(d, rem + sj + after_length)
                     if d < best or (d == best and j < leader):
                         best, leader = d, j
             remaining.append(rem)
