@@ -7,7 +7,7 @@ frames). Every env is made with ``gymnasium.make`` (so with its usual wrappers),
 random actions from a fixed seed, and reset when an episode ends (resets are part of the time).
 Each figure is the median over ``--repeats`` runs.
 
-    python benchmarks/driving_speed.py            # about 2-3 minutes
+    python benchmarks/driving_speed.py            # about 70 s on the 2-core VM
     python benchmarks/driving_speed.py --quick    # a rough look in under a minute
     python benchmarks/driving_speed.py --profile  # cProfile of the default config instead
     python benchmarks/driving_speed.py --panel docs/driving_panel.png  # the README picture
