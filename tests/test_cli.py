@@ -123,3 +123,22 @@ def test_record_random_episode_gif(run_cli, tmp_path):
     with Image.open(tmp_path / "grid.gif") as image:
         assert image.n_frames >= 2 and image.size == (5 * 64, 2 * 64)
     assert "grid.gif" in result.stdout.strip().splitlines()[-1]
+
+
+def test_train_dqn_on_the_driving_dict_observation_then_record(run_cli, tmp_path):
+    result = run_cli("train", "--env", "sb3_cv_rl/Driving-v0", "--timesteps", "300", "--output", "out",
+                     "--no-progress", "--eval-episodes", "2", "--env-kwargs", "max_time_episode=40",
+                     "--hyperparams", "learning_starts=100", "buffer_size=500")
+    assert result.returncode == 0, result.stderr
+    run_dir = only_run_dir(tmp_path / "out")
+    summary = json.loads((run_dir / "summary.json").read_text())
+    config = yaml.safe_load((run_dir / "config.yaml").read_text())
+    assert config["policy"] == "MultiInputPolicy" and config["hyperparams"]["buffer_size"] == 500
+    assert {"route_completion", "collision_rate", "success_rate"} <= set(summary)
+    assert 0.0 <= summary["route_completion"] <= 1.0
+    result = run_cli("evaluate", str(run_dir), "--episodes", "1", "--record", "drive.gif")
+    assert result.returncode == 0, result.stderr
+    from PIL import Image
+
+    with Image.open(tmp_path / "drive.gif") as image:
+        assert image.size == (3 * 256, 256) and image.n_frames > 1  # bird-eye | LIDAR | dashcam
