@@ -206,24 +206,34 @@ class Traffic:
         # the nearest thing ahead of each car along its path, as in ``step`` (ties: the lowest
         # obstacle index, as argmin's)
         remaining, gap, leader_speed, first_in_lane = [], [], [], []
+        inf = math.inf
         for i in range(n):
             li, si, nl = lane[i], s[i], next_lane[i]
             rem = lengths[li] - si
             after, after_length, following = exits[nl], lengths[nl], successors[li]
-            best, leader, first = math.inf, 0, True
+            best, leader, first = inf, 0, True
             for path_lane in (li, after, *following):
-                for j, sj in by_lane.get(path_lane, ()):
-                    d = math.inf
-                    if path_lane == li:
+                on_path = by_lane.get(path_lane)
+                if on_path is None:
+                    continue
+                same, next_to = path_lane == li, path_lane in following
+                beyond = not next_to and path_lane == after
+                for j, sj in on_path:
+                    d = inf
+                    if same:
                         along = sj - si
                         if along > 0.0:
                             d = along
                             if j < n:
                                 first = False
-                    if path_lane in following:
-                        d = min(d, rem + sj)
-                    elif path_lane == after:
-                        d = min(d, rem + sj + after_length)
+                    if next_to:
+                        through = rem + sj
+                        if through < d:
+                            d = through
+                    elif beyond:
+                        through = rem + sj + after_length
+                        if through < d:
+                            d = through
                     if d < best or (d == best and j < leader):
                         best, leader = d, j
             remaining.append(rem)
