@@ -8,8 +8,6 @@ A :class:`Scene` holds what the sensors look at for one step and computes the sh
 from __future__ import annotations
 
 import math
-from functools import cached_property
-
 import cv2
 import numpy as np
 from gymnasium import spaces
@@ -61,36 +59,54 @@ class Scene:
         self.progress = progress
         self.state = state
         self.walls = walls
+        # the lazily computed parts, made on the first use (plain attributes: a functools
+        # cached_property costs a lock per first use, and every use here is a first one)
+        self._waypoints: np.ndarray | None = None
+        self._window: EgoWindow | None = None
+        self._walker_corners: np.ndarray | None = None
+        self._agent_segments: np.ndarray | None = None
 
-    @cached_property
+    @property
     def waypoints(self) -> np.ndarray:
         """(max_waypt, 3) route waypoints ahead (x, y, heading)."""
-        c = self.config
-        return self.route.waypoints(self.progress, c.max_waypt, c.waypoint_spacing)
+        if self._waypoints is None:
+            c = self.config
+            self._waypoints = self.route.waypoints(self.progress, c.max_waypt, c.waypoint_spacing)
+        return self._waypoints
 
     @property
     def vehicle_corners(self) -> np.ndarray:
         """(N, 4, 2) outlines of the traffic cars now."""
         return self.vehicle_history[-1]
 
-    @cached_property
+    @property
     def window(self) -> EgoWindow:
         """The ego-aligned square of the LIDAR and bird-eye images."""
-        c = self.config
-        return EgoWindow(*self.ego, c.obs_range, c.d_behind, c.obs_size)
+        if self._window is None:
+            c = self.config
+            self._window = EgoWindow(*self.ego, c.obs_range, c.d_behind, c.obs_size)
+        return self._window
 
-    @cached_property
+    @property
     def walker_corners(self) -> np.ndarray:
         """(W, 4, 2) walkers as small squares (what the LIDAR and dashcam see of them)."""
-        n = len(self.walker_xy)
-        if n == 0:
-            return np.zeros((0, 4, 2))
-        return box_corners(self.walker_xy[:, 0], self.walker_xy[:, 1], np.zeros(n),
-                           2 * WALKER_RADIUS, 2 * WALKER_RADIUS)
+        if self._walker_corners is None:
+            n = len(self.walker_xy)
+            if n == 0:
+                self._walker_corners = np.zeros((0, 4, 2))
+            else:
+                self._walker_corners = box_corners(self.walker_xy[:, 0], self.walker_xy[:, 1], np.zeros(n),
+                                                   2 * WALKER_RADIUS, 2 * WALKER_RADIUS)
+        return self._walker_corners
 
-    @cached_property
+    @property
     def agent_segments(self) -> np.ndarray:
         """(A, 4) outline segments of the cars and walkers within 60 m (Manhattan)."""
+        if self._agent_segments is None:
+            self._agent_segments = self._outline_segments()
+        return self._agent_segments
+
+    def _outline_segments(self) -> np.ndarray:
         corners = self.vehicle_corners
         if len(self.walker_xy):
             corners = np.concatenate([corners, self.walker_corners])

@@ -40,13 +40,20 @@ SYNC_RADIUS = 25.0  # [m] (Manhattan) cars and walkers this close to the ego are
 PARKING = (1.0e6, 1.0e6)  # [m] where the bodies of the cars and walkers far from the ego wait
 
 
+_BOX_OFFSETS: dict[tuple[float, float], tuple[np.ndarray, np.ndarray]] = {}  # corner offsets by size
+
+
 def box_corners(x: np.ndarray, y: np.ndarray, heading: np.ndarray, length: float,
                 width: float) -> np.ndarray:
     """(N, 4, 2) corners of boxes centred at (x, y) facing ``heading``: front-left, front-right,
     rear-right, rear-left."""
     c, s = np.cos(heading)[:, None], np.sin(heading)[:, None]
-    lx = np.array([length / 2, length / 2, -length / 2, -length / 2])
-    ly = np.array([width / 2, -width / 2, -width / 2, width / 2])
+    offsets = _BOX_OFFSETS.get((length, width))
+    if offsets is None:
+        offsets = _BOX_OFFSETS[length, width] = (
+            np.array([length / 2, length / 2, -length / 2, -length / 2]),
+            np.array([width / 2, -width / 2, -width / 2, width / 2]))
+    lx, ly = offsets
     out = np.empty((len(x), 4, 2))
     out[..., 0] = x[:, None] + lx * c - ly * s
     out[..., 1] = y[:, None] + lx * s + ly * c
