@@ -198,6 +198,9 @@ class LidarSensor(ImageSensor):
         mpp = config.metres_per_pixel
         self._steps = np.stack([-np.sin(angles) / mpp, -np.cos(angles) / mpp], axis=1) * SCALE
         self._every_8th = np.arange(self.n_rays) % 8 == 0
+        # the ego's place in the window, in fixed-point pixels: the same in every window
+        window = EgoWindow(0.0, 0.0, 0.0, config.obs_range, config.d_behind, config.obs_size)
+        self._centre = np.array([window.ego_col * SCALE, window.ego_row * SCALE])
         dot = int(round(0.3 / mpp))  # hit points about 0.3 m across
         self._dot = np.ones((dot, dot), np.uint8) if dot > 1 else None
 
@@ -209,7 +212,7 @@ class LidarSensor(ImageSensor):
                                          backend=self.config.lidar_backend)
         window = scene.window
         ends = distance[:, None] * self._steps
-        ends += (window.ego_col * SCALE, window.ego_row * SCALE)
+        ends += self._centre
         hit = distance < self.max_range
         # the region the rays reach; away from hits, every 8th ray is enough for its outline
         outline = hit | self._every_8th

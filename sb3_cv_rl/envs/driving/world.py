@@ -32,6 +32,13 @@ LOW_RAY_FILTER = pymunk.ShapeFilter(mask=pymunk.ShapeFilter.ALL_MASKS() ^ CATEGO
 #: What a ray from the roof hits: it passes over the kerbs.
 HIGH_RAY_FILTER = pymunk.ShapeFilter(mask=pymunk.ShapeFilter.ALL_MASKS() ^ CATEGORY[EGO] ^ CATEGORY[KERB])
 
+# pymunk's Body property setters, called directly: ``body.velocity = v`` goes through pymunk's
+# Python-level ``__setattr__`` (a typing mixin) first, which costs about as much as the setter
+_SET_POSITION = pymunk.Body.position.fset
+_SET_VELOCITY = pymunk.Body.velocity.fset
+_SET_ANGLE = pymunk.Body.angle.fset
+_SET_ANGULAR_VELOCITY = pymunk.Body.angular_velocity.fset
+
 CAR_LENGTH, CAR_WIDTH = 4.5, 2.0  # [m]
 WALKER_RADIUS = 0.35  # [m]
 KERB_RADIUS = 0.0  # [m] kerbs are lines: the LIDAR backends then agree exactly
@@ -156,11 +163,12 @@ class World:
         h = dt / substeps
         body = self.ego_body
         angle = body.angle
+        space_step = self.space.step
         for _ in range(substeps):
             vx, vy, w = ego.velocity(angle, h)
-            body.velocity = (vx, vy)
-            body.angular_velocity = w
-            self.space.step(h)
+            _SET_VELOCITY(body, (vx, vy))
+            _SET_ANGULAR_VELOCITY(body, w)
+            space_step(h)
             angle = body.angle
         x, y = body.position
         ego.x, ego.y, ego.heading = x, y, (angle + math.pi) % (2 * math.pi) - math.pi
@@ -175,12 +183,12 @@ class World:
             body = bodies[i]
             x, y = p[0], p[1]
             if abs(x - ex) + abs(y - ey) < radius:
-                body.position = (x, y)
-                body.velocity = ((q[0] - x) / dt, (q[1] - y) / dt)
+                _SET_POSITION(body, (x, y))
+                _SET_VELOCITY(body, ((q[0] - x) / dt, (q[1] - y) / dt))
                 if turning:
                     h, h1 = p[2], q[2]
-                    body.angle = h
-                    body.angular_velocity = ((h1 - h + math.pi) % (2 * math.pi) - math.pi) / dt
+                    _SET_ANGLE(body, h)
+                    _SET_ANGULAR_VELOCITY(body, ((h1 - h + math.pi) % (2 * math.pi) - math.pi) / dt)
                 parked[i] = False
             elif not parked[i]:
                 self._park(body, i)
