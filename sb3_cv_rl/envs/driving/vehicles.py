@@ -277,24 +277,46 @@ class Traffic:
             g, vl = gap[i], leader_speed[i]
             if on_road[li] and reserved[i] < 0 and rem - stop_line < g:
                 g, vl = rem - stop_line, 0.0
+            # (comparisons written out: each picks what min() / max() would, ties included)
             limit = limits[li]
             if rem < 25.0:
-                limit = min(limit, limits[next_lane[i]])
-            wanted_gaps.append((IDM_MIN_GAP + max(0.0, v * (IDM_TIME_GAP + (v - vl) * gain))) / max(g, 0.1))
-            ratios.append(v / max(min(desired_speed[i], limit), 0.1))
+                next_limit = limits[next_lane[i]]
+                if next_limit < limit:
+                    limit = next_limit
+            wanted = v * (IDM_TIME_GAP + (v - vl) * gain)
+            if not wanted > 0.0:
+                wanted = 0.0
+            if 0.1 > g:
+                g = 0.1
+            wanted_gaps.append((IDM_MIN_GAP + wanted) / g)
+            desired = desired_speed[i]
+            if limit < desired:
+                desired = limit
+            if 0.1 > desired:
+                desired = 0.1
+            ratios.append(v / desired)
         free = (np.array(ratios) ** 4).tolist()  # numpy's power, as ``idm_acceleration``'s
         new_s, new_speed = [], []
         half_dt = 0.5 * dt
+        past_end = False
         for i in range(n):
             v, w = speed[i], wanted_gaps[i]
             acceleration = IDM_ACCELERATION * (1.0 - free[i] - w * w)
-            acceleration = min(max(acceleration, -IDM_MAX_BRAKING), IDM_ACCELERATION)
-            v1 = max(v + acceleration * dt, 0.0)
+            if -IDM_MAX_BRAKING > acceleration:
+                acceleration = -IDM_MAX_BRAKING
+            if IDM_ACCELERATION < acceleration:
+                acceleration = IDM_ACCELERATION
+            v1 = v + acceleration * dt
+            if 0.0 > v1:
+                v1 = 0.0
             new_speed.append(v1)
-            new_s.append(s[i] + half_dt * (v + v1))
+            s1 = s[i] + half_dt * (v + v1)
+            new_s.append(s1)
+            if s1 > lengths[lane[i]]:
+                past_end = True
         self.s = np.array(new_s)
         self.speed = np.array(new_speed)
-        if any(new_s[i] > lengths[lane[i]] for i in range(n)):
+        if past_end:
             self._advance_lanes(rng)
         self._update_poses()
         return self.poses
