@@ -333,9 +333,10 @@ class Dashcam:
         # far boxes first (by their nearest face), each box's faces together, in table order
         nearest: dict[int, float] = {}
         for b, d in zip(boxes, distance.tolist()):
-            if d < nearest.get(b, math.inf):
+            if b not in nearest or d < nearest[b]:
                 nearest[b] = d
-        order = sorted(range(len(boxes)), key=lambda k: (-nearest[boxes[k]], boxes[k]))
+        keys = [(-nearest[b], b) for b in boxes]
+        order = sorted(range(len(boxes)), key=keys.__getitem__)
         last = len(order) - 1
         for n, k in enumerate(order):
             cv2.fillConvexPoly(image, quads[k], colours[k], cv2.LINE_8, SHIFT)

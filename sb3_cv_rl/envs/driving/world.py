@@ -281,7 +281,8 @@ def cast_rays(origin: tuple[float, float], first_angle: float, n_rays: int, max_
     origin, so the work grows with rays + segments, not rays x segments. (Few numpy calls on
     small arrays: at this size each call's fixed cost, not its arithmetic, is the time.)
     """
-    out = np.full(n_rays, max_range)
+    out = np.empty(n_rays)  # np.full, less its Python-level wrapper
+    out.fill(max_range)
     n_segments = len(segments)
     if n_segments == 0:
         return out
@@ -311,6 +312,8 @@ def cast_rays(origin: tuple[float, float], first_angle: float, n_rays: int, max_
     den = dx * ey[seg] - dy * ex[seg]
     num = (x0 * ey - y0 * ex)[seg]
     # t = num / den, kept only ahead of the origin (t > 0: num and den of one sign, neither 0)
-    t = np.divide(num, den, out=np.full(total, np.inf), where=num * den > 0.0)
+    t = np.empty(total)
+    t.fill(np.inf)
+    np.divide(num, den, out=t, where=num * den > 0.0)
     np.minimum.at(out, ray, t)
     return out
