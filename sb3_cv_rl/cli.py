@@ -158,12 +158,36 @@ def _locate_run(target: Path) -> tuple[Path | None, Path]:
     return run_dir, target
 
 
+def _check_gif_name(path: str, flag: str) -> None:
+    if Path(path).suffix.lower() != ".gif":
+        raise UsageError(f"{flag} writes a GIF; give a file name ending in .gif, got {path!r}")
+
+
+def _make_env_for(env_id: str, env_kwargs: dict, record: bool):
+    """The env to play, rendering ``rgb_array`` frames when recording (checked to be possible)."""
+    from sb3_cv_rl.training.env_factory import make_env
+
+    env = make_env(env_id, env_kwargs, render_mode="rgb_array" if record else None)
+    if record and "rgb_array" not in env.metadata.get("render_modes", []):
+        raise UsageError(f"{env_id} cannot render rgb_array frames, so it cannot be recorded")
+    return env
+
+
+class _RandomAgent:
+    """SB3's ``predict`` over uniformly random actions, for recording an env without a model."""
+
+    def __init__(self, action_space) -> None:
+        self.action_space = action_space
+
+    def predict(self, observation, deterministic: bool = True):
+        return self.action_space.sample(), None
+
+
 def run_evaluate(args: argparse.Namespace) -> int:
     import yaml
 
     from sb3_cv_rl.training import runs
     from sb3_cv_rl.training.algorithms import load_learner
-    from sb3_cv_rl.training.env_factory import make_env
     from sb3_cv_rl.training.evaluation import evaluate
     from sb3_cv_rl.training.trainer import EVAL_SEED_OFFSET
     from sb3_cv_rl.training.video import save_gif
@@ -181,12 +205,10 @@ def run_evaluate(args: argparse.Namespace) -> int:
     env_kwargs = config.get("env_kwargs") or {}
     episodes = args.episodes or config.get("eval_episodes") or 10
     seed = args.seed if args.seed is not None else int(config.get("seed", 0)) + EVAL_SEED_OFFSET
-    if args.record and Path(args.record).suffix.lower() != ".gif":
-        raise UsageError(f"--record writes a GIF; give a file name ending in .gif, got {args.record!r}")
+    if args.record:
+        _check_gif_name(args.record, "--record")
 
-    env = make_env(env_id, env_kwargs, render_mode="rgb_array" if args.record else None)
-    if args.record and "rgb_array" not in env.metadata.get("render_modes", []):
-        raise UsageError(f"{env_id} cannot render rgb_array frames, so --record is not possible")
+    env = _make_env_for(env_id, env_kwargs, record=bool(args.record))
     algo, model = load_learner(model_path, env=env if model_path.suffix == ".npz" else None, device=args.device)
     result = evaluate(model, env, episodes, seed=seed, record_episodes=1 if args.record else 0,
                       progress_bar=not args.no_progress and episodes >= 50)
@@ -205,32 +227,20 @@ def run_evaluate(args: argparse.Namespace) -> int:
 def run_record(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
-    from sb3_cv_rl.training.env_factory import make_env
+    from sb3_cv_rl.training.evaluation import evaluate
     from sb3_cv_rl.training.presets import parse_assignments
     from sb3_cv_rl.training.video import save_gif
 
-    if Path(args.out).suffix.lower() != ".gif":
-        raise UsageError(f"--out writes a GIF; give a file name ending in .gif, got {args.out!r}")
-    env = make_env(args.env, parse_assignments(args.env_kwargs, "--env-kwargs"), render_mode="rgb_array")
-    if "rgb_array" not in env.metadata.get("render_modes", []):
-        raise UsageError(f"{args.env} cannot render rgb_array frames, so it cannot be recorded")
+    _check_gif_name(args.out, "--out")
+    env = _make_env_for(args.env, parse_assignments(args.env_kwargs, "--env-kwargs"), record=True)
     env = gym.wrappers.TimeLimit(env, args.max_steps)
     env.action_space.seed(args.seed)
-    frames, returns = [], []
-    for episode in range(args.episodes):
-        env.reset(seed=args.seed if episode == 0 else None)
-        frames.append(env.render())
-        total, done = 0.0, False
-        while not done:
-            _, reward, terminated, truncated, _ = env.step(env.action_space.sample())
-            frames.append(env.render())
-            total += float(reward)
-            done = terminated or truncated
-        returns.append(total)
+    result = evaluate(_RandomAgent(env.action_space), env, args.episodes, seed=args.seed,
+                      record_episodes=args.episodes)
     env.close()
-    path = save_gif(frames, args.out, fps=args.fps)
-    print(f"{args.env}: {args.episodes} random-action episode(s), {len(frames)} frames, "
-          f"returns {', '.join(f'{r:.2f}' for r in returns)} -> {path}")
+    path = save_gif(result.frames, args.out, fps=args.fps)
+    print(f"{args.env}: {args.episodes} random-action episode(s), {len(result.frames)} frames, "
+          f"returns {', '.join(f'{r:.2f}' for r in result.returns)} -> {path}")
     return 0
 
 
@@ -254,23 +264,24 @@ def run_list_envs(args: argparse.Namespace) -> int:
 COMMANDS = {"train": run_train, "evaluate": run_evaluate, "record": run_record, "list-envs": run_list_envs}
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``sb3-cv-rl`` console script."""
+def _run(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
+    """Parse and run a command; a :class:`UsageError` becomes one line on stderr and exit 2."""
     try:
-        args = build_parser().parse_args(argv)
-        return COMMANDS[args.command](args)
+        args = parser.parse_args(argv)
+        return COMMANDS[getattr(args, "command", "train")](args)
     except UsageError as error:
         print(f"error: {error}", file=sys.stderr)
         return EXIT_USAGE
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``sb3-cv-rl`` console script."""
+    return _run(build_parser(), argv)
 
 
 def train_main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``train.py``: the ``train`` command's arguments only."""
-    try:
-        return run_train(train_parser().parse_args(argv))
-    except UsageError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return EXIT_USAGE
+    return _run(train_parser(), argv)
 
 
 if __name__ == "__main__":
