@@ -99,6 +99,7 @@ def save_learner(algo: str, model: Any, run_dir: Path) -> Path:
     path = run_dir / MODEL_FILES[algo]
     if algo == "qlearning":
         return model.save(path)
+    # SB3 appends ".zip" to a name without it, so the temporary name keeps the suffix
     temporary = run_dir / f".tmp-{os.getpid()}-{path.name}"
     model.save(temporary)
     os.replace(temporary, path)

@@ -49,11 +49,6 @@ class EpisodeLog:
     def save(self, path: str | Path) -> None:
         write_text_atomic(path, self.to_csv())
 
-    @staticmethod
-    def read(path: str | Path) -> list[dict[str, float]]:
-        with open(path, newline="") as handle:
-            return [{key: float(value) for key, value in row.items()} for row in csv.DictReader(handle)]
-
 
 class RecordEpisodes(gym.Wrapper):
     """Adds each finished episode (terminated or truncated) to an :class:`EpisodeLog`."""
