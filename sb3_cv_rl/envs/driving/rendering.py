@@ -160,20 +160,22 @@ class EgoWindow:
 
     @property
     def _fixed_affine(self) -> np.ndarray:
-        """(3, 2): rows 0-1 the matrix, row 2 the offset, of :meth:`fixed`."""
+        """(3, 2): rows 0-1 the matrix, row 2 the offset, of :meth:`fixed` (the pixel affine
+        times SCALE, a power of two: exact)."""
         if self._fixed is None:
-            self._fixed = np.array(self._affine).reshape(3, 2) * SCALE
+            m00, m01, m10, m11, c0, c1 = self._affine
+            self._fixed = np.array(((m00 * SCALE, m01 * SCALE), (m10 * SCALE, m11 * SCALE),
+                                    (c0 * SCALE, c1 * SCALE)))
         return self._fixed
-
-    def to_pixels(self, points: np.ndarray) -> np.ndarray:
-        """World points (..., 2) as float window pixel coordinates (col, row)."""
-        affine = np.array(self._affine).reshape(3, 2)
-        return points @ affine[:2] + affine[2]
 
     def fixed(self, points: np.ndarray) -> np.ndarray:
         """World points as fixed-point pixel coordinates for cv2 drawing with ``SHIFT``."""
         affine = self._fixed_affine
         return (points @ affine[:2] + affine[2]).round().astype(np.int32)
+
+    def ego_fixed(self) -> tuple[int, int]:
+        """The ego's centre in fixed-point pixel coordinates (the same in every window)."""
+        return round(self.ego_col * SCALE), round(self.ego_row * SCALE)
 
     def from_raster(self, raster: MapRaster, image: np.ndarray, interpolation: int) -> np.ndarray:
         """This window cut out of a raster-aligned ``image`` with one ``cv2.warpAffine``."""
@@ -270,8 +272,8 @@ class Dashcam:
             if near:
                 near = np.array(near)
                 movers = (corners, heights, colours)
-                faces = np.concatenate([faces, _box_faces(corners[near], heights[near],
-                                                          colours[near], near)])
+                faces = np.concatenate([faces, _box_faces(corners.take(near, axis=0), heights.take(near),
+                                                          colours.take(near, axis=0), near)])
         if len(faces):
             self._draw_faces(image, pose, faces, movers)
         return image
@@ -327,7 +329,8 @@ class Dashcam:
         distance = z * z + x * x
         distance = np.minimum(distance[:, 0], distance[:, 1])
         if len(wide) < len(z):
-            quads, distance, faces = quads[wide], distance[wide], faces[wide]
+            quads, distance = quads.take(wide, axis=0), distance.take(wide)
+            faces = faces.take(wide, axis=0)
         boxes = faces[:, 8].astype(np.int64).tolist()
         colours = faces[:, 9:12].astype(np.uint8).tolist()
         # far boxes first (by their nearest face), each box's faces together, in table order

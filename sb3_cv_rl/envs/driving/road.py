@@ -339,7 +339,7 @@ class RoadNetwork:
         g = self.lane_offsets[lanes] + s
         i = np.searchsorted(self.flat_s, g, side="right") - 1
         i = np.minimum(np.maximum(i, self.lane_first_point[lanes]), self.lane_last_point[lanes] - 1)
-        row = self._point_table[i]
+        row = self._point_table.take(i, axis=0)
         t = (g - row[:, 3]) / row[:, 4]
         return row[:, :3] + t[:, None] * row[:, 5:8]
 

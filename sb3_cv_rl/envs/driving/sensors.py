@@ -32,6 +32,7 @@ from sb3_cv_rl.envs.driving.world import CAR_LENGTH, CAR_WIDTH, WALKER_RADIUS, W
 
 _EDGES = np.array([[0, 1], [1, 2], [2, 3], [3, 0]])  # a box's edges, corner to next corner
 
+_BOTH_TRUE = np.frombuffer(np.ones(2, np.bool_).tobytes(), np.uint16)[0]  # two True bytes
 VEHICLE_HEIGHT = 1.5  # [m]
 WALKER_HEIGHT = 1.8  # [m]
 
@@ -119,10 +120,12 @@ class Scene:
 
     def route_pixels(self) -> np.ndarray:
         """The route from the ego through the waypoints, as fixed-point window coordinates."""
-        points = np.empty((len(self.waypoints) + 1, 2))
-        points[0] = self.ego[:2]
-        points[1:] = self.waypoints[:, :2]
-        return self.window.fixed(points)
+        window, waypoints = self.window, self.waypoints
+        affine = window._fixed_affine
+        pixels = np.empty((len(waypoints) + 1, 2), np.int32)
+        pixels[0] = window.ego_fixed()
+        pixels[1:] = (waypoints[:, :2] @ affine[:2] + affine[2]).round()
+        return pixels
 
 
 class Sensor:
@@ -194,13 +197,15 @@ class LidarSensor(ImageSensor):
         self.route_width = max(1, int(round(1.0 / config.metres_per_pixel)))
         angles = np.arange(self.n_rays) * (2 * math.pi / self.n_rays)  # from the car's heading
         # ray k's end per metre, in fixed-point window pixels (col, row): forward is up (-row),
-        # the car's right is +col; the rays turn with the car, so these are fixed
+        # the car's right is +col; the rays turn with the car, so these are fixed. Flat, col and
+        # row of each ray in turn: one-dimensional arithmetic on 2N numbers is several times
+        # faster than broadcasting over N rows of two
         mpp = config.metres_per_pixel
-        self._steps = np.stack([-np.sin(angles) / mpp, -np.cos(angles) / mpp], axis=1) * SCALE
+        self._steps = (np.stack([-np.sin(angles) / mpp, -np.cos(angles) / mpp], axis=1) * SCALE).ravel()
         self._every_8th = np.arange(self.n_rays) % 8 == 0
         # the ego's place in the window, in fixed-point pixels: the same in every window
         window = EgoWindow(0.0, 0.0, 0.0, config.obs_range, config.d_behind, config.obs_size)
-        self._centre = np.array([window.ego_col * SCALE, window.ego_row * SCALE])
+        self._centre = np.tile([window.ego_col * SCALE, window.ego_row * SCALE], self.n_rays)
         dot = int(round(0.3 / mpp))  # hit points about 0.3 m across
         self._dot = np.ones((dot, dot), np.uint8) if dot > 1 else None
 
@@ -211,15 +216,19 @@ class LidarSensor(ImageSensor):
                                          scene.agent_segments, kerbs=False,
                                          backend=self.config.lidar_backend)
         window = scene.window
-        ends = distance[:, None] * self._steps
+        ends = distance.repeat(2)
+        ends *= self._steps
         ends += self._centre
+        ends = ends.reshape(-1, 2)  # (N, 2) fixed-point (col, row) where each ray ends
         hit = distance < self.max_range
         # the region the rays reach; away from hits, every 8th ray is enough for its outline
         outline = hit | self._every_8th
         outline[1:] |= hit[:-1]
         outline[:-1] |= hit[1:]
         seen = np.zeros((size, size), np.uint8)
-        cv2.fillPoly(seen, [ends[outline].round().astype(np.int32)], 255, cv2.LINE_8, SHIFT)
+        # (rows are picked with take(nonzero()): a boolean index of 2-D rows costs 3x more)
+        cv2.fillPoly(seen, [ends.take(outline.nonzero()[0], axis=0).round().astype(np.int32)], 255,
+                     cv2.LINE_8, SHIFT)
         # kerbs (channel 0) and drivable ground (1) where the rays reach (kerbs are low: the
         # rays pass over them); the raster's channel 2 is empty, the route is drawn there first
         lidar = window.from_raster(scene.raster, scene.raster.lidar_channels, cv2.INTER_NEAREST)
@@ -230,9 +239,10 @@ class LidarSensor(ImageSensor):
             cv2.bitwise_or(lidar, image, dst=image, mask=seen)  # outside ``seen`` the route alone
         else:
             image = cv2.bitwise_and(lidar, lidar, mask=seen)
-        cr = (ends[hit] * (1.0 / SCALE)).round().astype(np.int64)  # hit pixels (col, row)
+        # hit pixels (col, row)
+        cr = (ends.take(hit.nonzero()[0], axis=0) * (1.0 / SCALE)).round().astype(np.int64)
         inside = cr.view(np.uint64) < size  # negative coordinates wrap to huge ones
-        cr = cr[inside[:, 0] & inside[:, 1]]
+        cr = cr.take((inside.view(np.uint16)[:, 0] == _BOTH_TRUE).nonzero()[0], axis=0)  # both in
         if self._dot is None:
             image[cr[:, 1], cr[:, 0], 0] = 255
         else:

@@ -270,6 +270,16 @@ def point_segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarr
 
 
 _INDEX = np.arange(4096)  # sliced instead of a new np.arange per call
+_RAY_DIRECTIONS: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # cos, sin of k * 2 pi / n, by n
+
+
+def _ray_directions(n_rays: int) -> tuple[np.ndarray, np.ndarray]:
+    """cos and sin of the ray angles ``k * 2 pi / n_rays`` from the first ray, made once per count."""
+    table = _RAY_DIRECTIONS.get(n_rays)
+    if table is None:
+        angles = np.arange(n_rays) * (2 * math.pi / n_rays)
+        table = _RAY_DIRECTIONS[n_rays] = (np.cos(angles), np.sin(angles))
+    return table
 
 
 def cast_rays(origin: tuple[float, float], first_angle: float, n_rays: int, max_range: float,
@@ -299,18 +309,23 @@ def cast_rays(origin: tuple[float, float], first_angle: float, n_rays: int, max_
     k0 = np.ceil(start / step)
     counts = (np.floor((start + np.abs(span)) / step) - k0 + 1).astype(np.int64)
     np.maximum(counts, 0, out=counts)
-    total = int(counts.sum())
+    ends_count = np.add.accumulate(counts)  # (the ufunc: ndarray.cumsum and .sum add a wrapper)
+    total = int(ends_count[-1])
     if total == 0:
         return out
     index = _INDEX if max(n_segments, total) <= len(_INDEX) else np.arange(max(n_segments, total))
     seg = index[:n_segments].repeat(counts)
     # ray index of each (segment, ray) pair: k0 of its segment plus its rank within the segment
-    k = index[:total] - (counts.cumsum() - counts - k0.astype(np.int64)).repeat(counts)
+    k = index[:total] - (ends_count - counts - k0.astype(np.int64)).repeat(counts)
     ray = k % n_rays
-    angle = first_angle + ray * step  # of each pair's ray
-    dx, dy = np.cos(angle), np.sin(angle)
-    den = dx * ey[seg] - dy * ex[seg]
-    num = (x0 * ey - y0 * ex)[seg]
+    # the ray direction d of a pair is the first ray's (c, s) turned by the ray's own angle, a
+    # table lookup: d = (c cos_k - s sin_k, s cos_k + c sin_k). Then d x edge, the denominator,
+    # is cos_k (c ey - s ex) - sin_k (s ey + c ex), two numbers per segment.
+    cos_k, sin_k = _ray_directions(n_rays)
+    c, s = math.cos(first_angle), math.sin(first_angle)
+    along_cos, along_sin = c * ey - s * ex, s * ey + c * ex
+    den = cos_k.take(ray) * along_cos.take(seg) - sin_k.take(ray) * along_sin.take(seg)
+    num = (x0 * ey - y0 * ex).take(seg)
     # t = num / den, kept only ahead of the origin (t > 0: num and den of one sign, neither 0)
     t = np.empty(total)
     t.fill(np.inf)
