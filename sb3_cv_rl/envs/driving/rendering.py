@@ -307,7 +307,8 @@ class Dashcam:
             return
         culled, faces = culled.take(keep, axis=0), faces.take(keep, axis=0)
         x, z = culled[:, 16:18], culled[:, 18:20]  # (K, 2) offset to the right and depth of both ends
-        if (z < near).any():  # clip to the near plane
+        # (ufuncs here and below instead of ndarray.any and np.clip: those add a Python wrapper)
+        if np.logical_or.reduce(z < near, axis=None):  # clip to the near plane
             z0, z1, x0, x1 = z[:, 0], z[:, 1], x[:, 0], x[:, 1]
             with np.errstate(divide="ignore", invalid="ignore"):
                 t0 = np.where(z0 < near, (near - z0) / (z1 - z0), 0.0)
@@ -324,7 +325,7 @@ class Dashcam:
         if len(wide) == 0:
             return
         quads[:, :, 1] = (self.mount_height - faces[:, 7:8] * _QUAD_TOP) * w + (self.cy - 0.5)
-        np.clip(quads, -4096.0, 4096.0, out=quads)
+        np.minimum(np.maximum(quads, -4096.0, out=quads), 4096.0, out=quads)
         quads = (quads * SCALE).round().astype(np.int32)
         distance = z * z + x * x
         distance = np.minimum(distance[:, 0], distance[:, 1])
