@@ -435,7 +435,19 @@ class Walls:
         # one row per wall: x0 y0 x1 y1, outward normal, normal . point, height, box, colour, 1
         self.table = np.concatenate([self.ends, self.normal, self.offset[:, None], self.height[:, None],
                                      self.box[:, None], self.colour, np.ones((len(self.ends), 1))], axis=1)
-        self.cells = [self.table[row <= limit] for row in distance]
+        # per cell, the walls within reach that a camera somewhere in the cell can be in front
+        # of (a wall with the whole cell behind its plane never faces the camera). Edge cells
+        # also stand for the places beyond the grid, so they keep every wall within reach.
+        self.cells = []
+        for index, row in enumerate(distance):
+            keep = row <= limit
+            i, j = index % self.nx, index // self.nx
+            if 0 < i < self.nx - 1 and 0 < j < self.ny - 1:
+                cx0, cy0 = x0 + i * self.CELL, y0 + j * self.CELL
+                corners = np.array([[cx0, cy0], [cx0 + self.CELL, cy0], [cx0, cy0 + self.CELL],
+                                    [cx0 + self.CELL, cy0 + self.CELL]])
+                keep &= (corners @ self.normal.T - self.offset).max(axis=0) > -1e-6
+            self.cells.append(self.table[keep])
 
     def near(self, x: float, y: float) -> np.ndarray:
         """The rows of :attr:`table` (walls) that can be within ``reach`` of (x, y)."""

@@ -246,7 +246,7 @@ class Traffic:
         reserved = self.reserved.tolist()
         changed = False
         if self._holding:
-            self._holding = any(r >= 0 for r in reserved)
+            self._holding = max(reserved) >= 0
             entries, clear_s = net.plain_connector_entry, 0.5 * CAR_LENGTH + 1.0
             for i, r in enumerate(reserved):
                 if r >= 0 and on_road[lane[i]] and lane[i] != entries[r] and s[i] > clear_s:
