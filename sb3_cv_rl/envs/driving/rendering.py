@@ -315,18 +315,20 @@ class Dashcam:
                 t1 = np.where(z1 < near, (near - z1) / (z0 - z1), 0.0)
             z = np.stack([z0 + t0 * (z1 - z0), z1 + t1 * (z0 - z1)], axis=1)
             x = np.stack([x0 + t0 * (x1 - x0), x1 + t1 * (x0 - x1)], axis=1)
-        # quad corners: bottom of end 0, bottom of end 1, top of end 1, top of end 0
-        w = (self.focal / z).take(_QUAD_ENDS, axis=1)
+        # quad corners: bottom of end 0, bottom of end 1, top of end 1, top of end 0, in fixed
+        # point (pixels times SCALE: a power of two, so the same numbers exactly scaled)
+        w = ((self.focal * SCALE) / z).take(_QUAD_ENDS, axis=1)
         quads = np.empty((len(z), 4, 2))
         u = quads[:, :, 0]
         np.multiply(x.take(_QUAD_ENDS, axis=1), w, out=u)
-        u += self.cx - 0.5
-        wide = (np.abs(u[:, 1] - u[:, 0]) > 0.5).nonzero()[0]  # faces seen edge-on cover no pixel
+        u += (self.cx - 0.5) * SCALE
+        # faces seen edge-on (less than half a pixel wide) cover no pixel
+        wide = (np.abs(u[:, 1] - u[:, 0]) > 0.5 * SCALE).nonzero()[0]
         if len(wide) == 0:
             return
-        quads[:, :, 1] = (self.mount_height - faces[:, 7:8] * _QUAD_TOP) * w + (self.cy - 0.5)
-        np.minimum(np.maximum(quads, -4096.0, out=quads), 4096.0, out=quads)
-        quads = (quads * SCALE).round().astype(np.int32)
+        quads[:, :, 1] = (self.mount_height - faces[:, 7:8] * _QUAD_TOP) * w + (self.cy - 0.5) * SCALE
+        np.minimum(np.maximum(quads, -4096.0 * SCALE, out=quads), 4096.0 * SCALE, out=quads)
+        quads = np.rint(quads, out=quads).astype(np.int32)
         distance = z * z + x * x
         distance = np.minimum(distance[:, 0], distance[:, 1])
         if len(wide) < len(z):

@@ -124,7 +124,7 @@ class Scene:
         affine = window._fixed_affine
         pixels = np.empty((len(waypoints) + 1, 2), np.int32)
         pixels[0] = window.ego_fixed()
-        pixels[1:] = (waypoints[:, :2] @ affine[:2] + affine[2]).round()
+        np.rint(waypoints[:, :2] @ affine[:2] + affine[2], out=pixels[1:], casting="unsafe")
         return pixels
 
 
