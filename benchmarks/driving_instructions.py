@@ -1,0 +1,105 @@
+"""Instructions per step of ``sb3_cv_rl/Driving-v0`` (default configuration), counted by
+valgrind's cachegrind: a figure that does not move with the machine's load, for comparing two
+versions of the code on a shared, noisy machine where wall-clock runs differ by 20-30 %.
+
+Each count is the difference between two runs that differ only in the number of steps (3 seeds,
+random actions, resets included), so imports and building the town cancel out. Fewer
+instructions is not the same as less time (cache misses and OpenCV's SIMD loops weigh
+differently), but at this size a step is mostly the fixed cost of small numpy, OpenCV and
+Python calls, which instructions track well. Needs ``valgrind`` on the PATH.
+
+    python benchmarks/driving_instructions.py                # this working tree (about 1 min)
+    python benchmarks/driving_instructions.py --ref e08c964  # and that commit, side by side
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+SEEDS = (0, 1, 2)
+
+
+def child(steps: int) -> None:
+    """Run ``steps`` random steps per seed (what valgrind counts)."""
+    import cv2
+    import gymnasium as gym
+
+    import sb3_cv_rl  # noqa: F401  (registers the envs; PYTHONPATH picks the tree)
+
+    cv2.setNumThreads(1)
+    env = gym.make("sb3_cv_rl/Driving-v0")
+    for seed in SEEDS:
+        env.reset(seed=seed)
+        env.action_space.seed(seed)
+        for _ in range(steps):
+            _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+            if terminated or truncated:
+                env.reset()
+
+
+def instructions(tree: Path, steps: int) -> int:
+    """cachegrind's instruction count of a run of ``steps`` steps per seed against ``tree``."""
+    env = {**os.environ, "PYTHONPATH": str(tree), "PYTHONHASHSEED": "0", "OPENBLAS_NUM_THREADS": "1"}
+    result = subprocess.run(
+        ["valgrind", "--tool=cachegrind", "--cache-sim=no", "--cachegrind-out-file=/dev/null",
+         sys.executable, str(Path(__file__).resolve()), "--child", str(steps)],
+        env=env, capture_output=True, text=True, check=False)
+    match = re.search(r"I\s+refs:\s+([\d,]+)", result.stderr)
+    if result.returncode != 0 or match is None:
+        raise SystemExit(f"error: valgrind run failed for {tree}: {result.stderr.strip()[-500:]}")
+    return int(match.group(1).replace(",", ""))
+
+
+def per_step(tree: Path, steps: int, warmup: int = 10) -> float:
+    """Instructions per step: (run of warmup + steps) - (run of warmup), over all seeds' steps."""
+    with ThreadPoolExecutor(2) as pool:  # the two runs at once, one per core
+        short, long = pool.map(lambda n: instructions(tree, n), (warmup, warmup + steps))
+    return (long - short) / (steps * len(SEEDS))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--steps", type=int, default=300, help="counted steps per seed (default 300)")
+    parser.add_argument("--ref", help="a git commit (or branch) to count beside the working tree")
+    parser.add_argument("--child", type=int, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child is not None:
+        child(args.child)
+        return
+    if shutil.which("valgrind") is None:
+        print("error: valgrind is not on the PATH (Debian/Ubuntu: apt install valgrind)", file=sys.stderr)
+        raise SystemExit(2)
+    rows = [("working tree", per_step(ROOT, args.steps))]
+    if args.ref:
+        with tempfile.TemporaryDirectory() as tmp:
+            worktree = Path(tmp) / "ref"
+            added = subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(worktree), args.ref],
+                                   capture_output=True, text=True, check=False)
+            if added.returncode != 0:
+                print(f"error: --ref {args.ref}: {added.stderr.strip().splitlines()[-1]}", file=sys.stderr)
+                raise SystemExit(2)
+            try:
+                rows.insert(0, (f"`{args.ref}`", per_step(worktree, args.steps)))
+            finally:
+                subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(worktree)],
+                               capture_output=True, check=False)
+    first = rows[0][1]
+    print(f"\n| code | instructions per step | x {rows[0][0]} |")
+    print("| --- | ---: | ---: |")
+    for name, value in rows:
+        print(f"| {name} | {value:,.0f} | {value / first:.3f} |")
+    print(f"\nDriving-v0 default configuration, random actions, seeds {SEEDS}, {args.steps} steps each "
+          "(valgrind cachegrind, one OpenBLAS thread, PYTHONHASHSEED=0)")
+
+
+if __name__ == "__main__":
+    main()
