@@ -221,6 +221,9 @@ class Dashcam:
                                             [0.0, 0.0, self.focal * h],
                                             [0.0, 1.0, 0.5 - self.cy]])
         self._ground_below_haze = self._ground_from_pixel @ self._below_haze
+        # its entries that are not 0 or 1, for ``render`` to multiply out in plain floats (see there)
+        g = self._ground_below_haze
+        self._ground_terms = (float(g[0, 0]), float(g[0, 2]), float(g[1, 2]), float(g[2, 2]))
         self._slope = width / 2 / self.focal + 0.05  # of the field of view's sides, with a margin
         # the face culling matrix (see ``_draw_faces``): rows are the columns of Walls.table,
         # the entries that depend on the pose are rewritten each frame. Columns 0-7 and 8-15
@@ -252,12 +255,16 @@ class Dashcam:
         image = self.sky.copy()
         rows = self.height - self.sky_rows  # only the ground nearer than ``far`` is warped
         if rows > 0:
-            # raster <- world <- ground <- pixel, the first two multiplied out by hand
+            # raster <- world <- ground <- pixel, all multiplied out by hand: the raster from
+            # ground matrix is [[a, b, c], [d, e, f], [0, 0, 1]], the ground below haze one
+            # [[h, 0, p], [0, 0, q], [0, 1, r]] (one numpy call fewer than a matrix product)
             k, m = 1.0 / raster.mpp, raster.mpp
-            raster_from_ground = np.array([[k * rx, k * fx, (cx - raster.x0) / m - 0.5],
-                                           [-k * ry, -k * fy, (raster.y1 - cy) / m - 0.5],
-                                           [0.0, 0.0, 1.0]])
-            cv2.warpPerspective(raster.ground, raster_from_ground @ self._ground_below_haze,
+            a, b, c = k * rx, k * fx, (cx - raster.x0) / m - 0.5
+            d, e, f = -k * ry, -k * fy, (raster.y1 - cy) / m - 0.5
+            h, p, q, r = self._ground_terms
+            matrix = np.array(((a * h, c, a * p + b * q + c * r), (d * h, f, d * p + e * q + f * r),
+                               (0.0, 1.0, r)))
+            cv2.warpPerspective(raster.ground, matrix,
                                 (self.width, rows), dst=image[self.sky_rows:],
                                 flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                                 borderMode=cv2.BORDER_CONSTANT, borderValue=GROUND_GRASS)
