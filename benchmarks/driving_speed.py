@@ -5,7 +5,8 @@ each sensor on its own, the 256-pixel book preset ``sb3_cv_rl/DrivingBook-v0``, 
 ``highway-fast-v0`` with ``LidarObservation`` and with ``GrayscaleObservation`` (128 x 64, 4
 frames). Every env is made with ``gymnasium.make`` (so with its usual wrappers), stepped with
 random actions from a fixed seed, and reset when an episode ends (resets are part of the time).
-Each figure is the median over ``--repeats`` runs.
+Each figure is the median over ``--repeats`` runs (seeds 0, 1, 2, ...), taken round-robin: the
+first run of every case, then the second of every case, and so on.
 
     python benchmarks/driving_speed.py            # about 70 s on the 2-core VM
     python benchmarks/driving_speed.py --quick    # a rough look in under a minute
@@ -133,13 +134,20 @@ def main() -> None:
     if args.panel:
         panel(args.panel)
         return
-    results = []
-    for name, make, kind in CASES:
-        steps = args.steps if kind == "ours" else args.highway_steps
+    for _, make, _ in CASES:
         make()  # build once outside the timing (imports, map rasters)
-        runs = [steps_per_second(make, steps, seed=r) for r in range(args.repeats)]
-        results.append((name, statistics.median(runs), kind))
-        print(f"  measured {name}: {', '.join(f'{r:,.0f}' for r in runs)} steps/s", flush=True)
+    # round-robin: run r of every case, then run r + 1, so that the runs of one case are spread
+    # over the whole benchmark and a few busy seconds on a shared machine hit one run, not all
+    runs: dict[str, list[float]] = {name: [] for name, _, _ in CASES}
+    for r in range(args.repeats):
+        for name, make, kind in CASES:
+            steps = args.steps if kind == "ours" else args.highway_steps
+            runs[name].append(steps_per_second(make, steps, seed=r))
+        print(f"  round {r + 1} of {args.repeats} done", flush=True)
+    results = []
+    for name, _, kind in CASES:
+        results.append((name, statistics.median(runs[name]), kind))
+        print(f"  measured {name}: {', '.join(f'{v:,.0f}' for v in runs[name])} steps/s")
     anchor = next(v for n, v, k in results if n.startswith("highway-fast-v0 Lidar"))
     print()
     print(f"| env (random actions, {'pinned to CPU ' + str(args.cpu) if args.cpu >= 0 else 'unpinned'}) "
