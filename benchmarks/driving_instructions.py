@@ -20,11 +20,10 @@ import re
 import shutil
 import subprocess
 import sys
-import tempfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+from git_ref import ROOT, checked_out
 SEEDS = (0, 1, 2)
 
 
@@ -80,18 +79,8 @@ def main() -> None:
         raise SystemExit(2)
     rows = [("working tree", per_step(ROOT, args.steps))]
     if args.ref:
-        with tempfile.TemporaryDirectory() as tmp:
-            worktree = Path(tmp) / "ref"
-            added = subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(worktree), args.ref],
-                                   capture_output=True, text=True, check=False)
-            if added.returncode != 0:
-                print(f"error: --ref {args.ref}: {added.stderr.strip().splitlines()[-1]}", file=sys.stderr)
-                raise SystemExit(2)
-            try:
-                rows.insert(0, (f"`{args.ref}`", per_step(worktree, args.steps)))
-            finally:
-                subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(worktree)],
-                               capture_output=True, check=False)
+        with checked_out(args.ref) as tree:
+            rows.insert(0, (f"`{args.ref}`", per_step(tree, args.steps)))
     first = rows[0][1]
     print(f"\n| code | instructions per step | x {rows[0][0]} |")
     print("| --- | ---: | ---: |")
