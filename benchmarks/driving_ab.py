@@ -18,10 +18,10 @@ import os
 import statistics
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 from git_ref import ROOT, checked_out
+from timing import time_random_steps
 
 SEEDS = (0, 1, 2)
 
@@ -39,17 +39,7 @@ def child(steps: int, tries: int, cpu: int) -> None:
     env = gym.make("sb3_cv_rl/Driving-v0")
     best = []
     for seed in SEEDS:
-        fastest = float("inf")
-        for _ in range(tries):
-            env.reset(seed=seed)
-            env.action_space.seed(seed)
-            actions = [env.action_space.sample() for _ in range(steps)]
-            start = time.perf_counter()
-            for action in actions:
-                _, _, terminated, truncated, _ = env.step(action)
-                if terminated or truncated:
-                    env.reset()
-            fastest = min(fastest, time.perf_counter() - start)
+        fastest = min(time_random_steps(env, steps, seed) for _ in range(tries))
         best.append(steps / fastest)
     print(statistics.median(best))
 

@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
-import time
 import warnings
 
 import cv2
@@ -27,6 +26,7 @@ import gymnasium as gym
 import numpy as np
 
 import sb3_cv_rl  # noqa: F401  (registers the envs)
+from timing import time_random_steps
 
 parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
 parser.add_argument("--steps", type=int, default=3000, help="steps per run of our envs")
@@ -47,15 +47,7 @@ if args.cpu >= 0 and hasattr(os, "sched_setaffinity"):
 def steps_per_second(make, steps: int, seed: int = 0) -> float:
     """Random-action steps per second of the env ``make()`` builds (resets included)."""
     env = make()
-    env.reset(seed=seed)
-    env.action_space.seed(seed)
-    actions = [env.action_space.sample() for _ in range(steps)]
-    start = time.perf_counter()
-    for action in actions:
-        _, _, terminated, truncated, _ = env.step(action)
-        if terminated or truncated:
-            env.reset()
-    elapsed = time.perf_counter() - start
+    elapsed = time_random_steps(env, steps, seed)
     env.close()
     return steps / elapsed
 
