@@ -10,7 +10,8 @@ import pytest
 from sb3_cv_rl.envs.driving import DrivingEnv
 from sb3_cv_rl.envs.driving.road import grid_town, loop_town, random_town, wrap_angle
 from sb3_cv_rl.envs.driving.route import Route, heading_error
-from sb3_cv_rl.envs.driving.world import CAR_LENGTH, CAR_WIDTH, box_corners, cast_rays
+from sb3_cv_rl.envs.driving.world import (CAR_LENGTH, CAR_WIDTH, box_corners, cast_rays,
+                                          point_segment_distance)
 
 
 def place_traffic_car(env: DrivingEnv, index: int, lane: int, s: float) -> None:
@@ -58,6 +59,32 @@ def test_numpy_and_pymunk_lidar_backends_agree():
     close = np.isclose(scans[0], scans[1], atol=1e-5)
     assert close.mean() > 0.999  # grazing a corner exactly may differ in a beam or two
     assert (scans[0] < 1.0).any()
+
+
+# ---------------------------------------------------------------------- dashcam
+def test_dashcam_sees_the_same_with_every_wall_within_reach():
+    """Each cell of the wall grid leaves out the walls that have the whole cell behind them; the
+    camera image must be what it is with every wall within reach of the cell."""
+    env = DrivingEnv(observations=("camera",), number_of_vehicles=5)
+    env.reset(seed=3)
+    walls = env._walls
+    centres = np.stack(np.meshgrid(walls.x0 + (np.arange(walls.nx) + 0.5) * walls.CELL,
+                                   walls.y0 + (np.arange(walls.ny) + 0.5) * walls.CELL), axis=-1)
+    distance = point_segment_distance(centres.reshape(-1, 2), walls.ends)
+    within_reach = [walls.table[row <= 50.0 + walls.CELL / math.sqrt(2)] for row in distance]
+    pruned = walls.cells
+    assert sum(map(len, pruned)) < 0.8 * sum(map(len, within_reach))  # it leaves some out
+    rng = np.random.default_rng(0)
+    for _ in range(150):
+        observation, _, terminated, truncated, _ = env.step(int(rng.integers(9)))
+        walls.cells = within_reach
+        try:
+            expected = env.sensors["camera"].observe(env._last_scene)
+        finally:
+            walls.cells = pruned
+        assert np.array_equal(observation["camera"], expected)
+        if terminated or truncated:
+            env.reset()
 
 
 # ---------------------------------------------------------------------- lane errors
