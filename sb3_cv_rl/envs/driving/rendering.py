@@ -228,14 +228,18 @@ class Dashcam:
         # the face culling matrix (see ``_draw_faces``): rows are the columns of Walls.table,
         # the entries that depend on the pose are rewritten each frame. Columns 0-7 and 8-15
         # are the two ends' tests (the last three of each always pass: a constant 1), 16-17
-        # the ends' offsets to the right, 18-19 their depths.
-        self._cull = np.zeros((13, 20))
+        # the ends' offsets to the right, 18-19 their depths, 20-27 the numerators of the face's
+        # quad corners in fixed point (each to be divided by its end's depth): bottom of end 0
+        # (u, v), bottom of end 1, top of end 1, top of end 0.
+        self._cull = np.zeros((13, 28))
         ends = [(0, 1, 12), (2, 3, 12)]
         entries = [(r, c) for end in (0, 1) for c, rows in zip(range(8 * end, 8 * end + 5),
                    [ends[end]] * 4 + [(4, 5, 6)]) for r in rows]
         entries += [(r, c + end) for c in (16, 18) for end in (0, 1) for r in ends[end]]
-        self._cull_entries = np.ravel_multi_index(np.array(entries).T, (13, 20))
+        entries += [(r, c) for c, end in zip(range(20, 28), _QUAD_ENDS.repeat(2)) for r in ends[end]]
+        self._cull_entries = np.ravel_multi_index(np.array(entries).T, self._cull.shape)
         self._cull[12, [5, 6, 7, 13, 14, 15]] = 1.0
+        self._cull[7, [25, 27]] = -SCALE * self.focal  # a top's v: (mount height - height) f / z
 
     def pose(self, x: float, y: float, heading: float) -> tuple[float, float, float, float, float, float]:
         """Camera position (x, y), forward (fx, fy) and right (rx, ry) vectors for an ego pose."""
@@ -305,7 +309,10 @@ class Dashcam:
             fx, fy, -zc - near, -fx, -fy, zc + far, sfr, sfl, xc - s * zc, sgr, sgl, -xc - s * zc,
             cx, cy, -1.0,
             # offsets to the right, and depths, of both ends
-            rx, ry, -xc, rx, ry, -xc, fx, fy, -zc, fx, fy, -zc)
+            rx, ry, -xc, rx, ry, -xc, fx, fy, -zc, fx, fy, -zc,
+            # the quad's numerators: u = S (f x + uc z) / z, v = S ((mount height - height) f
+            # + vc z) / z, with the height's term in the matrix already (its entry is constant)
+            *self._numerators(fx, fy, rx, ry, xc, zc))
         culled = faces @ self._cull
         tests = culled > 0.0
         passed = tests[:, :8] | tests[:, 8:16]  # (F, 8) bools: one byte each, a uint64 a face
@@ -314,26 +321,27 @@ class Dashcam:
             return
         culled, faces = culled.take(keep, axis=0), faces.take(keep, axis=0)
         x, z = culled[:, 16:18], culled[:, 18:20]  # (K, 2) offset to the right and depth of both ends
-        # (ufuncs here and below instead of ndarray.any and np.clip: those add a Python wrapper)
-        if np.logical_or.reduce(z < near, axis=None):  # clip to the near plane
+        # quad corners: bottom of end 0, bottom of end 1, top of end 1, top of end 0, in fixed
+        # point (pixels times SCALE); (ufuncs here and below instead of ndarray.any and np.clip:
+        # those add a Python wrapper)
+        if np.logical_or.reduce(z < near, axis=None):  # clip to the near plane, then project
             z0, z1, x0, x1 = z[:, 0], z[:, 1], x[:, 0], x[:, 1]
             with np.errstate(divide="ignore", invalid="ignore"):
                 t0 = np.where(z0 < near, (near - z0) / (z1 - z0), 0.0)
                 t1 = np.where(z1 < near, (near - z1) / (z0 - z1), 0.0)
             z = np.stack([z0 + t0 * (z1 - z0), z1 + t1 * (z0 - z1)], axis=1)
             x = np.stack([x0 + t0 * (x1 - x0), x1 + t1 * (x0 - x1)], axis=1)
-        # quad corners: bottom of end 0, bottom of end 1, top of end 1, top of end 0, in fixed
-        # point (pixels times SCALE: a power of two, so the same numbers exactly scaled)
-        w = ((self.focal * SCALE) / z).take(_QUAD_ENDS, axis=1)
-        quads = np.empty((len(z), 4, 2))
-        u = quads[:, :, 0]
-        np.multiply(x.take(_QUAD_ENDS, axis=1), w, out=u)
-        u += (self.cx - 0.5) * SCALE
+            w = ((self.focal * SCALE) / z).take(_QUAD_ENDS, axis=1)
+            quads = np.empty((len(z), 4, 2))
+            np.multiply(x.take(_QUAD_ENDS, axis=1), w, out=quads[:, :, 0])
+            quads[:, :, 0] += (self.cx - 0.5) * SCALE
+            quads[:, :, 1] = (self.mount_height - faces[:, 7:8] * _QUAD_TOP) * w + (self.cy - 0.5) * SCALE
+        else:  # the numerators from the matrix product, over their ends' depths
+            quads = (culled[:, 20:28] / culled.take(_QUAD_DEPTHS, axis=1)).reshape(-1, 4, 2)
         # faces seen edge-on (less than half a pixel wide) cover no pixel
-        wide = (np.abs(u[:, 1] - u[:, 0]) > 0.5 * SCALE).nonzero()[0]
+        wide = (np.abs(quads[:, 1, 0] - quads[:, 0, 0]) > 0.5 * SCALE).nonzero()[0]
         if len(wide) == 0:
             return
-        quads[:, :, 1] = (self.mount_height - faces[:, 7:8] * _QUAD_TOP) * w + (self.cy - 0.5) * SCALE
         np.minimum(np.maximum(quads, -4096.0 * SCALE, out=quads), 4096.0 * SCALE, out=quads)
         quads = np.rint(quads, out=quads).astype(np.int32)
         distance = z * z + x * x
@@ -360,6 +368,14 @@ class Dashcam:
                 top = tuple(min(255, int(c * 1.15) + 10) for c in colours_in[i].tolist())
                 self._draw_top(image, pose, corners[i].tolist(), float(heights[i]), top)
 
+    def _numerators(self, fx: float, fy: float, rx: float, ry: float, xc: float, zc: float
+                    ) -> tuple[float, ...]:
+        """The pose's entries of the culling matrix's columns 20-27 (rows: the end's x, y, 1)."""
+        f, uc, vc = self.focal * SCALE, (self.cx - 0.5) * SCALE, (self.cy - 0.5) * SCALE
+        u = (f * rx + uc * fx, f * ry + uc * fy, -f * xc - uc * zc)
+        v = (vc * fx, vc * fy, self.mount_height * f - vc * zc)
+        return u + v + u + v + u + v + u + v
+
     def _draw_top(self, image: np.ndarray, pose: tuple[float, ...], footprint: list[list[float]],
                   height: float, colour: tuple[int, int, int]) -> None:
         """The top of a box lower than the camera, if it lies in front of it (plain floats:
@@ -384,6 +400,7 @@ _MOVER_SHADE = np.array([1.0, 0.75, 0.9, 0.75])  # front, right side, back, left
 _ALL_TRUE = np.frombuffer(np.ones(8, np.bool_).tobytes(), np.uint64)[0]  # eight True bytes
 _QUAD_ENDS = np.array([0, 1, 1, 0])  # which end of a face each corner of its quad is at
 _QUAD_TOP = np.array([0.0, 0.0, 1.0, 1.0])  # which corners are at the face's top
+_QUAD_DEPTHS = 18 + _QUAD_ENDS.repeat(2)  # the culled column of the depth of each quad number
 
 
 def _box_faces(corners: np.ndarray, heights: np.ndarray, colours: np.ndarray, ids: np.ndarray
