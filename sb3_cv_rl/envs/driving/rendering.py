@@ -466,14 +466,14 @@ class Walls:
         # also stand for the places beyond the grid, so they keep every wall within reach.
         self.cells = []
         for index, row in enumerate(distance):
-            keep = row <= limit
+            rows = self.table[row <= limit]
             i, j = index % self.nx, index // self.nx
             if 0 < i < self.nx - 1 and 0 < j < self.ny - 1:
                 cx0, cy0 = x0 + i * self.CELL, y0 + j * self.CELL
                 corners = np.array([[cx0, cy0], [cx0 + self.CELL, cy0], [cx0, cy0 + self.CELL],
                                     [cx0 + self.CELL, cy0 + self.CELL]])
-                keep &= (corners @ self.normal.T - self.offset).max(axis=0) > -1e-6
-            self.cells.append(self.table[keep])
+                rows = rows[(corners @ rows[:, 4:6].T - rows[:, 6]).max(axis=0) > -1e-6]
+            self.cells.append(rows)
 
     def near(self, x: float, y: float) -> np.ndarray:
         """The rows of :attr:`table` (walls) that can be within ``reach`` of (x, y)."""
