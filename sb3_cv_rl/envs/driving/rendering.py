@@ -173,9 +173,14 @@ class EgoWindow:
         affine = self._fixed_affine
         return (points @ affine[:2] + affine[2]).round().astype(np.int32)
 
-    def ego_fixed(self) -> tuple[int, int]:
-        """The ego's centre in fixed-point pixel coordinates (the same in every window)."""
-        return round(self.ego_col * SCALE), round(self.ego_row * SCALE)
+    def fixed_from_ego(self, points: np.ndarray) -> np.ndarray:
+        """(K + 1, 2) int32: the ego's centre (the same in every window), then world points
+        (K, 2), as fixed-point pixel coordinates for cv2 drawing with ``SHIFT``."""
+        affine = self._fixed_affine
+        pixels = np.empty((len(points) + 1, 2), np.int32)
+        pixels[0] = round(self.ego_col * SCALE), round(self.ego_row * SCALE)
+        np.rint(points @ affine[:2] + affine[2], out=pixels[1:], casting="unsafe")
+        return pixels
 
     def from_raster(self, raster: MapRaster, image: np.ndarray, interpolation: int) -> np.ndarray:
         """This window cut out of a raster-aligned ``image`` with one ``cv2.warpAffine``."""

@@ -31,8 +31,8 @@ from sb3_cv_rl.envs.driving.route import Route
 from sb3_cv_rl.envs.driving.world import CAR_LENGTH, CAR_WIDTH, WALKER_RADIUS, World, box_corners
 
 _EDGES = np.array([[0, 1], [1, 2], [2, 3], [3, 0]])  # a box's edges, corner to next corner
-
 _BOTH_TRUE = np.frombuffer(np.ones(2, np.bool_).tobytes(), np.uint16)[0]  # two True bytes
+
 VEHICLE_HEIGHT = 1.5  # [m]
 WALKER_HEIGHT = 1.8  # [m]
 
@@ -120,12 +120,7 @@ class Scene:
 
     def route_pixels(self) -> np.ndarray:
         """The route from the ego through the waypoints, as fixed-point window coordinates."""
-        window, waypoints = self.window, self.waypoints
-        affine = window._fixed_affine
-        pixels = np.empty((len(waypoints) + 1, 2), np.int32)
-        pixels[0] = window.ego_fixed()
-        np.rint(waypoints[:, :2] @ affine[:2] + affine[2], out=pixels[1:], casting="unsafe")
-        return pixels
+        return self.window.fixed_from_ego(self.waypoints[:, :2])
 
 
 class Sensor:
