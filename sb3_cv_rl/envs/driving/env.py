@@ -193,9 +193,9 @@ class DrivingEnv(gym.Env):
         held = {lane} if network.is_connector[lane] else set()
         if previous >= 0 and network.is_connector[previous] and lane_s < CAR_LENGTH:
             held.add(previous)
-        vehicle_from = self._traffic.poses  # (step makes new arrays: these stay as they are)
+        vehicle_from = self._traffic.poses.copy()
         vehicle_to = self._traffic.step(c.dt, self.np_random, obstacles, held)
-        walker_from = self._walkers.xy
+        walker_from = self._walkers.xy.copy()
         walker_to = self._walkers.step(c.dt, self.np_random, self._traffic.lane, self._traffic.s,
                                        lane, lane_s)
         hit = self._world.step(ego, c.dt, c.physics_substeps, vehicle_from, vehicle_to,
