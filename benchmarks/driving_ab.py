@@ -14,22 +14,18 @@ round and the medians over rounds.
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
-import subprocess
-import sys
 from pathlib import Path
 
-from git_ref import ROOT, checked_out
-from timing import time_random_steps
+from timing import Parser, core, pin_to, positive_int, time_random_steps
+from versions import ROOT, checked_out, run_against
 
 SEEDS = (0, 1, 2)
 
 
 def child(steps: int, tries: int, cpu: int) -> None:
     """Print this tree's steps per second (median over seeds of the best of ``tries``)."""
-    if cpu >= 0 and hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {cpu})
+    pin_to(cpu)
     import cv2
     import gymnasium as gym
 
@@ -45,30 +41,24 @@ def child(steps: int, tries: int, cpu: int) -> None:
 
 
 def run(tree: Path, args: argparse.Namespace) -> float:
-    env = {**os.environ, "PYTHONPATH": str(tree)}
-    result = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--child", str(args.steps),
-                             str(args.tries), str(args.cpu)], env=env, capture_output=True, text=True,
-                            check=False)
-    if result.returncode != 0:
-        raise SystemExit(f"error: the run against {tree} failed: {result.stderr.strip()[-500:]}")
+    result = run_against(tree, __file__, ["--child", str(args.steps), str(args.tries), str(args.cpu)])
     return float(result.stdout.split()[-1])
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = Parser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--ref", help="the git commit (or branch) to compare with (required)")
-    parser.add_argument("--rounds", type=int, default=6, help="alternating rounds (default 6)")
-    parser.add_argument("--steps", type=int, default=1000, help="steps per run (default 1000)")
-    parser.add_argument("--tries", type=int, default=3, help="runs per seed, the best counts (default 3)")
-    parser.add_argument("--cpu", type=int, default=0, help="pin the runs to this core (-1: no pinning)")
+    parser.add_argument("--rounds", type=positive_int, default=6, help="alternating rounds (default 6)")
+    parser.add_argument("--steps", type=positive_int, default=1000, help="steps per run (default 1000)")
+    parser.add_argument("--tries", type=positive_int, default=3, help="runs per seed, the best counts (default 3)")
+    parser.add_argument("--cpu", type=core, default=0, help="pin the runs to this core (-1: no pinning)")
     parser.add_argument("--child", nargs=3, type=int, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child is not None:
         child(*args.child)
         return
     if not args.ref:
-        print("error: --ref is required: the git commit to compare the working tree with", file=sys.stderr)
-        raise SystemExit(2)
+        parser.error("--ref is required: the git commit to compare the working tree with")
     old, new = [], []
     with checked_out(args.ref) as tree:
         for r in range(args.rounds):

@@ -10,12 +10,10 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import os
-import subprocess
-import sys
 from pathlib import Path
 
-from git_ref import ROOT, checked_out
+from timing import Parser
+from versions import ROOT, checked_out, run_against
 
 #: name -> (env id, keyword arguments, steps)
 CONFIGS = {
@@ -63,16 +61,12 @@ def child() -> None:
 
 
 def digests(tree: Path) -> dict[str, str]:
-    env = {**os.environ, "PYTHONPATH": str(tree)}
-    result = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--child"], env=env,
-                            capture_output=True, text=True, check=False)
-    if result.returncode != 0:
-        raise SystemExit(f"error: the run against {tree} failed: {result.stderr.strip()[-500:]}")
+    result = run_against(tree, __file__, ["--child"])
     return dict(line.split("\t") for line in result.stdout.strip().splitlines())
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = Parser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--ref", help="a git commit (or branch) to compare the working tree with")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()

@@ -15,15 +15,14 @@ Python calls, which instructions track well. Needs ``valgrind`` on the PATH.
 from __future__ import annotations
 
 import argparse
-import os
 import re
 import shutil
-import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from git_ref import ROOT, checked_out
+from timing import Parser, positive_int
+from versions import ROOT, checked_out, run_against
 SEEDS = (0, 1, 2)
 
 
@@ -47,14 +46,13 @@ def child(steps: int) -> None:
 
 def instructions(tree: Path, steps: int) -> int:
     """cachegrind's instruction count of a run of ``steps`` steps per seed against ``tree``."""
-    env = {**os.environ, "PYTHONPATH": str(tree), "PYTHONHASHSEED": "0", "OPENBLAS_NUM_THREADS": "1"}
-    result = subprocess.run(
-        ["valgrind", "--tool=cachegrind", "--cache-sim=no", "--cachegrind-out-file=/dev/null",
-         sys.executable, str(Path(__file__).resolve()), "--child", str(steps)],
-        env=env, capture_output=True, text=True, check=False)
+    result = run_against(tree, __file__, ["--child", str(steps)],
+                         prefix=["valgrind", "--tool=cachegrind", "--cache-sim=no",
+                                 "--cachegrind-out-file=/dev/null"],
+                         env={"PYTHONHASHSEED": "0", "OPENBLAS_NUM_THREADS": "1"})
     match = re.search(r"I\s+refs:\s+([\d,]+)", result.stderr)
-    if result.returncode != 0 or match is None:
-        raise SystemExit(f"error: valgrind run failed for {tree}: {result.stderr.strip()[-500:]}")
+    if match is None:
+        raise SystemExit(f"error: no instruction count in valgrind's output for {tree}")
     return int(match.group(1).replace(",", ""))
 
 
@@ -66,8 +64,8 @@ def per_step(tree: Path, steps: int, warmup: int = 10) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--steps", type=int, default=300, help="counted steps per seed (default 300)")
+    parser = Parser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--steps", type=positive_int, default=300, help="counted steps per seed (default 300)")
     parser.add_argument("--ref", help="a git commit (or branch) to count beside the working tree")
     parser.add_argument("--child", type=int, help=argparse.SUPPRESS)
     args = parser.parse_args()

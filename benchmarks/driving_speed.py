@@ -16,8 +16,6 @@ first run of every case, then the second of every case, and so on.
 
 from __future__ import annotations
 
-import argparse
-import os
 import statistics
 import warnings
 
@@ -26,22 +24,21 @@ import gymnasium as gym
 import numpy as np
 
 import sb3_cv_rl  # noqa: F401  (registers the envs)
-from timing import time_random_steps
+from timing import Parser, core, pin_to, positive_int, time_random_steps
 
-parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-parser.add_argument("--steps", type=int, default=3000, help="steps per run of our envs")
-parser.add_argument("--highway-steps", type=int, default=150, help="steps per run of highway-env")
-parser.add_argument("--repeats", type=int, default=3, help="runs per env; the median is reported")
+parser = Parser(description=__doc__.split("\n\n")[0])
+parser.add_argument("--steps", type=positive_int, default=3000, help="steps per run of our envs")
+parser.add_argument("--highway-steps", type=positive_int, default=150, help="steps per run of highway-env")
+parser.add_argument("--repeats", type=positive_int, default=3, help="runs per env; the median is reported")
 parser.add_argument("--quick", action="store_true", help="fewer steps and repeats")
-parser.add_argument("--cpu", type=int, default=0, help="pin the process to this CPU core (-1: no pinning)")
+parser.add_argument("--cpu", type=core, default=0, help="pin the process to this CPU core (-1: no pinning)")
 parser.add_argument("--profile", action="store_true", help="profile Driving-v0 (default) and print where the time goes")
 parser.add_argument("--panel", metavar="PNG", help="write the rgb_array panel of a short drive to this file instead")
 args = parser.parse_args()
 if args.quick:
     args.steps, args.highway_steps, args.repeats = 1000, 60, 1
 cv2.setNumThreads(1)  # one core: OpenCV worker threads only cost time on 64-pixel images
-if args.cpu >= 0 and hasattr(os, "sched_setaffinity"):
-    os.sched_setaffinity(0, {args.cpu})
+pin_to(args.cpu)
 
 
 def steps_per_second(make, steps: int, seed: int = 0) -> float:
