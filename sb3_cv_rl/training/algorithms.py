@@ -76,6 +76,76 @@ def learning_rate_schedule(value: Any) -> Any:
     return LinearSchedule(numbers[0], numbers[1] if len(numbers) == 2 else 0.0, 1.0)
 
 
+def named_classes() -> dict[str, type]:
+    """Classes a preset or ``--hyperparams`` may name as strings (YAML holds no classes):
+    ``features_extractor_class`` inside ``policy_kwargs`` and ``replay_buffer_class``."""
+    from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
+    from stable_baselines3.common.torch_layers import CombinedExtractor, FlattenExtractor, NatureCNN
+
+    from sb3_cv_rl.policies import LeanDictReplayBuffer, MultiSensorExtractor
+
+    return {cls.__name__: cls for cls in (MultiSensorExtractor, CombinedExtractor, NatureCNN, FlattenExtractor,
+                                           LeanDictReplayBuffer, DictReplayBuffer, ReplayBuffer)}
+
+
+def _resolve_class(value: Any, key: str) -> Any:
+    if not isinstance(value, str):
+        return value
+    classes = named_classes()
+    if value not in classes:
+        raise UsageError(f"{key}={value!r} is not a class this package knows; valid: {', '.join(classes)}")
+    return classes[value]
+
+
+def dqn_kwargs(learner_kwargs: dict[str, Any], observation_space: gym.spaces.Space) -> dict[str, Any]:
+    """The preset's DQN arguments as DQN takes them: class names resolved, the learning-rate
+    schedule built, and :class:`~sb3_cv_rl.policies.LeanDictReplayBuffer` for Dict
+    observations unless the preset names another buffer."""
+    kwargs = dict(learner_kwargs)
+    if "learning_rate" in kwargs:
+        kwargs["learning_rate"] = learning_rate_schedule(kwargs["learning_rate"])
+    if isinstance(observation_space, gym.spaces.Dict):
+        kwargs.setdefault("replay_buffer_class", "LeanDictReplayBuffer")
+    if "replay_buffer_class" in kwargs:
+        kwargs["replay_buffer_class"] = _resolve_class(kwargs["replay_buffer_class"], "replay_buffer_class")
+    if isinstance(kwargs.get("policy_kwargs"), dict) and "features_extractor_class" in kwargs["policy_kwargs"]:
+        policy_kwargs = dict(kwargs["policy_kwargs"])
+        policy_kwargs["features_extractor_class"] = _resolve_class(
+            policy_kwargs["features_extractor_class"], "policy_kwargs.features_extractor_class")
+        kwargs["policy_kwargs"] = policy_kwargs
+    return kwargs
+
+
+def replay_memory(kwargs: dict[str, Any], observation_space: gym.spaces.Space,
+                  action_space: gym.spaces.Space) -> tuple[int, str]:
+    """Bytes the replay buffer of these (resolved) DQN arguments will take, and its class name."""
+    from stable_baselines3.common.buffers import ReplayBuffer
+
+    from sb3_cv_rl.policies import LeanDictReplayBuffer, replay_memory_bytes
+
+    buffer_class = kwargs.get("replay_buffer_class") or ReplayBuffer
+    twice = not (issubclass(buffer_class, LeanDictReplayBuffer) or kwargs.get("optimize_memory_usage", False))
+    size = int(kwargs.get("buffer_size", 1_000_000))
+    return replay_memory_bytes(observation_space, action_space, size, observations_twice=twice), buffer_class.__name__
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available to a new allocation (Linux ``MemAvailable``), or None if unknown."""
+    try:
+        with open("/proc/meminfo") as meminfo:
+            for line in meminfo:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        import psutil
+
+        return int(psutil.virtual_memory().available)
+    except ImportError:
+        return None
+
+
 def build_learner(
     algo: str, env: Any, learner_kwargs: dict[str, Any], seed: int, device: str, policy: str | None
 ) -> Any:
@@ -86,9 +156,7 @@ def build_learner(
         from stable_baselines3 import DQN
 
         single = env.envs[0] if hasattr(env, "envs") else env
-        kwargs = dict(learner_kwargs)
-        if "learning_rate" in kwargs:
-            kwargs["learning_rate"] = learning_rate_schedule(kwargs["learning_rate"])
+        kwargs = dqn_kwargs(learner_kwargs, single.observation_space)
         return DQN(policy_for(single, policy), env, seed=seed, device=device, verbose=0, **kwargs)
     except (TypeError, ValueError, AssertionError) as error:
         raise UsageError(f"cannot build {algo} with {learner_kwargs}: {error}") from error

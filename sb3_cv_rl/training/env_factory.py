@@ -92,8 +92,13 @@ def make_vec_env(
     n_envs: int,
     seed: int,
     episode_log: EpisodeLog | None = None,
+    reward_scale: float = 1.0,
 ):
-    """An SB3 ``DummyVecEnv`` of ``n_envs`` copies, each recording its episodes to ``episode_log``."""
+    """An SB3 ``DummyVecEnv`` of ``n_envs`` copies, each recording its episodes to ``episode_log``.
+
+    :param reward_scale: the learner sees ``reward * reward_scale``; the episode log keeps the
+        env's own rewards.
+    """
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv
 
@@ -102,6 +107,8 @@ def make_vec_env(
             env = make_env(env_id, env_kwargs)
             if episode_log is not None:
                 env = RecordEpisodes(env, episode_log)
+            if reward_scale != 1.0:
+                env = gym.wrappers.TransformReward(env, lambda reward: reward * reward_scale)
             env = Monitor(env)
             env.reset(seed=seed + rank)
             env.action_space.seed(seed + rank)

@@ -15,6 +15,10 @@ from sb3_cv_rl.atomic_write import write_text_atomic
 
 PROGRESS_COLUMNS = ("episode", "timesteps", "return", "length", "wall_time_s")
 
+#: ``info`` keys of an episode's last step that become columns of ``progress.csv`` where the
+#: env reports them (the driving world does): route share driven, collision (0/1), success (0/1).
+EPISODE_INFO_COLUMNS = ("route_completion", "collision", "is_success")
+
 
 @dataclass
 class EpisodeLog:
@@ -28,20 +32,34 @@ class EpisodeLog:
     timesteps: int = 0
     start: float = field(default_factory=time.perf_counter)
 
-    def add(self, episode_return: float, length: int) -> None:
-        self.rows.append(
-            {
-                "episode": len(self.rows) + 1,
-                "timesteps": self.timesteps,
-                "return": float(episode_return),
-                "length": int(length),
-                "wall_time_s": round(time.perf_counter() - self.start, 4),
-            }
-        )
+    def add(self, episode_return: float, length: int, info: dict[str, Any] | None = None) -> None:
+        """Record a finished episode; ``info`` is its last step's, for :data:`EPISODE_INFO_COLUMNS`."""
+        row = {
+            "episode": len(self.rows) + 1,
+            "timesteps": self.timesteps,
+            "return": float(episode_return),
+            "length": int(length),
+            "wall_time_s": round(time.perf_counter() - self.start, 4),
+        }
+        for key in EPISODE_INFO_COLUMNS:
+            if info is not None and key in info:
+                value = info[key]
+                row[key] = float(value) if key == "route_completion" else int(bool(value))
+        self.rows.append(row)
+
+    @property
+    def columns(self) -> list[str]:
+        """The CSV's columns: :data:`PROGRESS_COLUMNS`, then the info columns any row has."""
+        present = {key for row in self.rows for key in row}
+        return [*PROGRESS_COLUMNS, *(key for key in EPISODE_INFO_COLUMNS if key in present)]
+
+    def column(self, key: str) -> list[float]:
+        """One column over all rows (rows without it are skipped)."""
+        return [row[key] for row in self.rows if key in row]
 
     def to_csv(self) -> str:
         buffer = io.StringIO()
-        writer = csv.DictWriter(buffer, fieldnames=PROGRESS_COLUMNS, lineterminator="\n")
+        writer = csv.DictWriter(buffer, fieldnames=self.columns, lineterminator="\n")
         writer.writeheader()
         writer.writerows(self.rows)
         return buffer.getvalue()
@@ -69,5 +87,5 @@ class RecordEpisodes(gym.Wrapper):
         self._length += 1
         self.log.timesteps += 1
         if terminated or truncated:
-            self.log.add(self._return, self._length)
+            self.log.add(self._return, self._length, info)
         return obs, reward, terminated, truncated, info

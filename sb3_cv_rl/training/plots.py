@@ -35,22 +35,39 @@ def rolling_mean(values: Sequence[float], window: int) -> np.ndarray:
 
 
 def learning_curve(
-    timesteps: Sequence[float], returns: Sequence[float], path: str | Path, title: str, window: int | None = None
+    timesteps: Sequence[float], returns: Sequence[float], path: str | Path, title: str, window: int | None = None,
+    route_completion: Sequence[float] | None = None, collision: Sequence[float] | None = None,
 ) -> Path:
-    """Episode return against timesteps, each episode a faint dot, with a rolling mean."""
-    figure, axis = plt.subplots(figsize=(7, 4))
+    """Episode return against timesteps, each episode a faint dot, with a rolling mean; with
+    ``route_completion`` and ``collision`` (one value per episode, as the driving world
+    reports them) a second panel shows their rolling means over training."""
+    driving = bool(route_completion) and collision is not None and len(route_completion) == len(returns)
+    figure, axes = plt.subplots(2 if driving else 1, 1, figsize=(7, 6.5 if driving else 4), sharex=True,
+                                squeeze=False)
+    axis = axes[0, 0]
+    window = window or max(1, min(100, len(returns) // 10))
     if len(returns):
-        window = window or max(1, min(100, len(returns) // 10))
         axis.plot(timesteps, returns, ".", color="tab:blue", alpha=0.15, markersize=3, label="episode return")
         axis.plot(timesteps, rolling_mean(returns, window), color="tab:blue", linewidth=2,
                   label=f"rolling mean ({window} episodes)")
         axis.legend(loc="best")
     else:
         axis.text(0.5, 0.5, "no episode finished", ha="center", va="center", transform=axis.transAxes)
-    axis.set_xlabel("timesteps")
     axis.set_ylabel("episode return")
     axis.set_title(title)
     axis.grid(alpha=0.3)
+    if driving:
+        assert route_completion is not None and collision is not None
+        lower = axes[1, 0]
+        lower.plot(timesteps, rolling_mean(route_completion, window), color="tab:green", linewidth=2,
+                   label="route completion")
+        lower.plot(timesteps, rolling_mean(collision, window), color="tab:red", linewidth=2,
+                   label="collision rate")
+        lower.set_ylim(-0.02, 1.02)
+        lower.set_ylabel(f"rolling mean ({window} episodes)")
+        lower.legend(loc="best")
+        lower.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("timesteps")
     figure.tight_layout()
     return _save(figure, path)
 

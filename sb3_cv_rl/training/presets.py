@@ -11,7 +11,7 @@ import yaml
 from sb3_cv_rl.errors import UsageError
 
 #: Keys of a preset that configure the run rather than the learner's constructor.
-RUN_KEYS = ("n_timesteps", "eval_episodes", "policy")
+RUN_KEYS = ("n_timesteps", "eval_episodes", "policy", "reward_scale")
 
 
 @dataclass
@@ -23,6 +23,7 @@ class Preset:
     n_timesteps: int
     eval_episodes: int
     policy: str | None
+    reward_scale: float = 1.0
     learner_kwargs: dict[str, Any] = field(default_factory=dict)
 
 
@@ -87,4 +88,7 @@ def resolve_preset(
     n_timesteps = settings.pop("n_timesteps")
     eval_episodes = settings.pop("eval_episodes")
     policy = settings.pop("policy", None)
-    return Preset(algo, env_id, int(n_timesteps), int(eval_episodes), policy, settings)
+    reward_scale = settings.pop("reward_scale", 1.0)
+    if not isinstance(reward_scale, (int, float)) or isinstance(reward_scale, bool) or not reward_scale > 0:
+        raise UsageError(f"reward_scale must be a number > 0, got {reward_scale!r}")
+    return Preset(algo, env_id, int(n_timesteps), int(eval_episodes), policy, float(reward_scale), settings)

@@ -49,6 +49,25 @@ def check_device(device: str) -> None:
             raise UsageError("--device cuda was asked for but no CUDA GPU is visible; use --device cpu or auto")
 
 
+def check_replay_memory(learner_kwargs: dict[str, Any], env: Any) -> int:
+    """Print the replay buffer's memory; refuse one that would not fit in the free memory.
+
+    :raises UsageError: the buffer is larger than the memory available now.
+    """
+    kwargs = algorithms.dqn_kwargs(learner_kwargs, env.observation_space)
+    needed, buffer_name = algorithms.replay_memory(kwargs, env.observation_space, env.action_space)
+    available = algorithms.available_memory()
+    size = int(kwargs.get("buffer_size", 1_000_000))
+    print(f"replay buffer: {buffer_name}, {size:,} transitions, {needed / 1e9:.2f} GB"
+          + (f" of {available / 1e9:.1f} GB available" if available is not None else ""), file=sys.stderr)
+    if available is not None and needed > available:
+        raise UsageError(
+            f"the replay buffer needs {needed / 1e9:.2f} GB ({size:,} transitions) but only "
+            f"{available / 1e9:.2f} GB of memory is available; lower it with --hyperparams buffer_size=N"
+        )
+    return needed
+
+
 def summary_line(summary: dict[str, Any]) -> str:
     """The one-line summary ``train.py`` prints last."""
     parts = [f"{summary['env_id']} {summary['algo']} seed {summary['seed']}:"]
@@ -91,6 +110,8 @@ def train(settings: TrainSettings) -> dict[str, Any]:
     eval_episodes = preset.eval_episodes if settings.eval_episodes is None else settings.eval_episodes
     policy = algorithms.policy_for(probe, preset.policy) if algo == "dqn" else None
     tabular_map = grid_map(probe) if algo == "qlearning" else None
+    if algo == "dqn":
+        check_replay_memory(preset.learner_kwargs, probe)
     probe.close()
 
     # 2. Build the learner, then open the run folder.
@@ -98,7 +119,8 @@ def train(settings: TrainSettings) -> dict[str, Any]:
     if algo == "qlearning":
         train_env = RecordEpisodes(make_env(settings.env_id, settings.env_kwargs), log)
     else:
-        train_env = make_vec_env(settings.env_id, settings.env_kwargs, settings.n_envs, settings.seed, log)
+        train_env = make_vec_env(settings.env_id, settings.env_kwargs, settings.n_envs, settings.seed, log,
+                                 reward_scale=preset.reward_scale)
     model = algorithms.build_learner(algo, train_env, preset.learner_kwargs, settings.seed, settings.device, policy)
     folder = runs.RunFolder(settings.output, settings.env_id, algo, settings.seed)
     try:
@@ -109,6 +131,7 @@ def train(settings: TrainSettings) -> dict[str, Any]:
             "total_timesteps": total_timesteps,
             "eval_episodes": eval_episodes,
             "policy": policy,
+            "reward_scale": preset.reward_scale,
             "hyperparams": preset.learner_kwargs,
             "hyperparams_overrides": settings.hyperparams,
             "sb3_cv_rl_version": sb3_cv_rl.__version__,
@@ -120,7 +143,13 @@ def train(settings: TrainSettings) -> dict[str, Any]:
         interrupted = False
         start = time.perf_counter()
         try:
-            model.learn(total_timesteps=total_timesteps, progress_bar=settings.progress)
+            if algo == "dqn":
+                from sb3_cv_rl.training.callbacks import SaveProgress
+
+                progress = SaveProgress(log, folder.file(runs.PROGRESS_FILE), every_steps=max(1_000, total_timesteps // 50))
+                model.learn(total_timesteps=total_timesteps, progress_bar=settings.progress, callback=progress)
+            else:
+                model.learn(total_timesteps=total_timesteps, progress_bar=settings.progress)
         except KeyboardInterrupt:
             interrupted = True
             print("\ninterrupted: saving the model trained so far", file=sys.stderr)
@@ -130,8 +159,9 @@ def train(settings: TrainSettings) -> dict[str, Any]:
         algorithms.save_learner(algo, model, folder.path)
         log.save(folder.file(runs.PROGRESS_FILE))
         plots.learning_curve(
-            [row["timesteps"] for row in log.rows], [row["return"] for row in log.rows],
+            log.column("timesteps"), log.column("return"),
             folder.file(runs.CURVE_FILE), f"{settings.env_id} — {algo}, seed {settings.seed}",
+            route_completion=log.column("route_completion"), collision=log.column("collision"),
         )
         if tabular_map is not None:
             plots.value_policy_map(model.q_table, tabular_map, folder.file(runs.VALUE_MAP_FILE),

@@ -3,11 +3,17 @@
 #   n_timesteps    env steps of training when --timesteps is not given
 #   eval_episodes  deterministic evaluation episodes when --eval-episodes is not given
 #   policy         "auto" picks MlpPolicy (vectors), CnnPolicy (images), MultiInputPolicy (Dict)
+#   reward_scale   the learner sees reward * reward_scale (progress.csv and evaluation keep the
+#                  env's own rewards)
+# Classes are named as strings: policy_kwargs.features_extractor_class (MultiSensorExtractor,
+# CombinedExtractor, ...) and replay_buffer_class (Dict observations default to
+# LeanDictReplayBuffer, which stores each observation once).
 
 default:
   n_timesteps: 100000
   eval_episodes: 10
   policy: auto
+  reward_scale: 1.0
   learning_rate: 0.0001
   buffer_size: 100000
   learning_starts: 1000
@@ -38,14 +44,29 @@ CartPole-v1:
   policy_kwargs:
     net_arch: [256, 256]
 
-# The driving world: replay memory holds two 64x64x3 images per observation and SB3 keeps
-# obs and next_obs, about 49 KB a transition, so 30,000 transitions take about 1.5 GB.
+# The driving world: camera and LIDAR images through MultiSensorExtractor's small CNNs, the
+# state vector through an MLP. gym-carla's reward is about 8 a step and -200 for a collision;
+# reward_scale 0.01 keeps the Q-values near 10 for Huber's loss. 24.6 KB a transition stored
+# once (LeanDictReplayBuffer), so 100,000 transitions take 2.5 GB.
 sb3_cv_rl/Driving-v0:
-  n_timesteps: 100000
+  n_timesteps: 200000
+  eval_episodes: 20
   policy: MultiInputPolicy
-  buffer_size: 30000
-  learning_starts: 1000
-  exploration_fraction: 0.2
+  reward_scale: 0.01
+  learning_rate: 0.0003
+  buffer_size: 100000
+  learning_starts: 5000
+  batch_size: 64
+  train_freq: 4
+  gradient_steps: 1
+  target_update_interval: 2000
+  exploration_fraction: 0.1
+  exploration_final_eps: 0.02
+  policy_kwargs:
+    features_extractor_class: MultiSensorExtractor
+    features_extractor_kwargs:
+      cnn: small
+    net_arch: [256]
 
 # 256-pixel sensors: about 790 KB a transition, so 5,000 transitions take about 3.9 GB.
 sb3_cv_rl/DrivingBook-v0:

@@ -1,0 +1,149 @@
+"""``LeanDictReplayBuffer``: SB3's ``DictReplayBuffer`` with each observation stored once.
+
+SB3's ``DictReplayBuffer`` keeps ``observations`` and ``next_observations``, so a Dict of
+images takes twice its size (it cannot use ``optimize_memory_usage``). Here the next
+observation of slot ``i`` is read from slot ``i + 1``, as ``optimize_memory_usage`` does for
+plain Boxes. At an episode end the following slot will hold the next episode's first
+observation, so the final observation (``terminal_observation``, which SB3 bootstraps from
+after a time-limit truncation) is kept aside until its slot is overwritten.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.type_aliases import DictReplayBufferSamples
+from stable_baselines3.common.vec_env import VecNormalize
+
+
+def replay_memory_bytes(observation_space: spaces.Space, action_space: spaces.Space, buffer_size: int,
+                        observations_twice: bool = False) -> int:
+    """Bytes a replay buffer of ``buffer_size`` transitions allocates: its observations (twice
+    when it keeps ``next_observations`` apart, as SB3's ``DictReplayBuffer`` and its plain
+    ``ReplayBuffer`` without ``optimize_memory_usage`` do), actions, rewards, dones, timeouts.
+    The final observations of episodes that :class:`LeanDictReplayBuffer` keeps aside (one per
+    episode) are not counted."""
+    parts = observation_space.spaces.values() if isinstance(observation_space, spaces.Dict) else [observation_space]
+    obs_bytes = sum(int(np.prod(space.shape or (1,))) * np.dtype(space.dtype).itemsize for space in parts)
+    action_dim = int(np.prod(action_space.shape or (1,)))
+    # SB3 stores float64 actions as float32
+    action_itemsize = 4 if np.dtype(action_space.dtype) == np.float64 else np.dtype(action_space.dtype).itemsize
+    per_transition = obs_bytes * (2 if observations_twice else 1) + action_dim * action_itemsize + 3 * 4
+    return buffer_size * per_transition
+
+
+class LeanDictReplayBuffer(ReplayBuffer):
+    """A replay buffer for Dict observations that stores each observation once.
+
+    Once full, the slot at ``pos`` is never drawn (its observation has been overwritten by the
+    latest next observation), as with SB3's ``optimize_memory_usage``. Otherwise it samples
+    the same transitions (obs, action, reward, next_obs, done) as SB3's
+    ``DictReplayBuffer`` in about half its memory. Pass it as ``replay_buffer_class`` of any
+    off-policy algorithm::
+
+        DQN("MultiInputPolicy", env, replay_buffer_class=LeanDictReplayBuffer)
+
+    :param buffer_size: transitions kept, over all envs.
+    :param observation_space: a ``spaces.Dict``.
+    :param action_space: the action space.
+    :param device: where sampled tensors go.
+    :param n_envs: parallel envs.
+    :param optimize_memory_usage: accepted for SB3's signature; the buffer is always lean.
+    :param handle_timeout_termination: bootstrap after time-limit truncations (SB3's default).
+    """
+
+    observation_space: spaces.Dict
+    obs_shape: dict[str, tuple[int, ...]]  # type: ignore[assignment]
+    observations: dict[str, np.ndarray]  # type: ignore[assignment]
+
+    def __init__(self, buffer_size: int, observation_space: spaces.Dict, action_space: spaces.Space,
+                 device: th.device | str = "auto", n_envs: int = 1, optimize_memory_usage: bool = False,
+                 handle_timeout_termination: bool = True) -> None:
+        if not isinstance(observation_space, spaces.Dict):
+            raise ValueError(f"LeanDictReplayBuffer needs a spaces.Dict observation space, got "
+                             f"{observation_space}; use SB3's ReplayBuffer(optimize_memory_usage=True)")
+        # ReplayBuffer.__init__ would allocate Box-shaped arrays: skip to BaseBuffer's
+        super(ReplayBuffer, self).__init__(buffer_size, observation_space, action_space, device, n_envs=n_envs)
+        self.buffer_size = max(buffer_size // n_envs, 1)
+        if self.buffer_size < 2:
+            raise ValueError(f"buffer_size={buffer_size} with {n_envs} env(s): a lean buffer needs at "
+                             "least 2 slots per env")
+        self.optimize_memory_usage = True
+        self.handle_timeout_termination = handle_timeout_termination
+        self.observations = {
+            key: np.zeros((self.buffer_size, self.n_envs, *shape), dtype=observation_space[key].dtype)
+            for key, shape in self.obs_shape.items()
+        }
+        self.actions = np.zeros((self.buffer_size, self.n_envs, self.action_dim),
+                                dtype=self._maybe_cast_dtype(action_space.dtype))
+        self.rewards = np.zeros((self.buffer_size, self.n_envs), dtype=np.float32)
+        self.dones = np.zeros((self.buffer_size, self.n_envs), dtype=np.float32)
+        self.timeouts = np.zeros((self.buffer_size, self.n_envs), dtype=np.float32)
+        # final observations of episodes that ended at (slot, env)
+        self.has_final = np.zeros((self.buffer_size, self.n_envs), dtype=bool)
+        self.final_observations: dict[tuple[int, int], dict[str, np.ndarray]] = {}
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held now, final observations included."""
+        arrays = [*self.observations.values(), self.actions, self.rewards, self.dones, self.timeouts,
+                  self.has_final]
+        kept = sum(obs.nbytes for final in self.final_observations.values() for obs in final.values())
+        return sum(array.nbytes for array in arrays) + kept
+
+    def add(  # type: ignore[override]
+        self,
+        obs: dict[str, np.ndarray],
+        next_obs: dict[str, np.ndarray],
+        action: np.ndarray,
+        reward: np.ndarray,
+        done: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        pos, following = self.pos, (self.pos + 1) % self.buffer_size
+        for env in np.flatnonzero(self.has_final[pos]):
+            del self.final_observations[(pos, int(env))]
+        self.has_final[pos] = False
+        for key, store in self.observations.items():
+            shape = (self.n_envs, *self.obs_shape[key])  # Discrete keys come as (n_envs,)
+            store[pos] = np.asarray(obs[key]).reshape(shape)
+            store[following] = np.asarray(next_obs[key]).reshape(shape)
+        for env in np.flatnonzero(done):
+            env = int(env)
+            self.has_final[pos, env] = True
+            self.final_observations[(pos, env)] = {
+                key: np.array(next_obs[key]).reshape(self.n_envs, *self.obs_shape[key])[env]
+                for key in self.observations
+            }
+        self.actions[pos] = np.asarray(action).reshape((self.n_envs, self.action_dim))
+        self.rewards[pos] = np.asarray(reward)
+        self.dones[pos] = np.asarray(done)
+        if self.handle_timeout_termination:
+            self.timeouts[pos] = np.array([info.get("TimeLimit.truncated", False) for info in infos])
+        self.pos = following
+        if self.pos == 0:
+            self.full = True
+
+    def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> DictReplayBufferSamples:  # type: ignore[override]
+        env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
+        following = (batch_inds + 1) % self.buffer_size
+        obs = {key: store[batch_inds, env_indices] for key, store in self.observations.items()}
+        next_obs = {key: store[following, env_indices] for key, store in self.observations.items()}
+        for i in np.flatnonzero(self.has_final[batch_inds, env_indices]):
+            final = self.final_observations[(int(batch_inds[i]), int(env_indices[i]))]
+            for key in next_obs:
+                next_obs[key][i] = final[key]
+        obs_, next_obs_ = self._normalize_obs(obs, env), self._normalize_obs(next_obs, env)
+        assert isinstance(obs_, dict) and isinstance(next_obs_, dict)
+        dones = self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])
+        return DictReplayBufferSamples(
+            observations={key: self.to_torch(value) for key, value in obs_.items()},
+            actions=self.to_torch(self.actions[batch_inds, env_indices]),
+            next_observations={key: self.to_torch(value) for key, value in next_obs_.items()},
+            dones=self.to_torch(dones).reshape(-1, 1),
+            rewards=self.to_torch(self._normalize_reward(self.rewards[batch_inds, env_indices].reshape(-1, 1), env)),
+        )
