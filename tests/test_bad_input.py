@@ -108,3 +108,9 @@ def test_subprocess_error_has_no_traceback(run_cli):
     result = run_cli("--env", "NoSuchEnv-v0", script="train.py")
     assert result.returncode == 2
     assert result.stderr.strip().count("\n") == 0 and "Traceback" not in result.stderr
+
+
+def test_a_replay_buffer_larger_than_the_free_memory_is_refused(capsys, tmp_path):
+    check_usage_error(capsys, tmp_path, TRAIN + ["--env", "sb3_cv_rl/Driving-v0", "--output", str(tmp_path / "out"),
+                                                 "--hyperparams", "buffer_size=1000000000"],
+                      "the replay buffer needs 24", "GB (1,000,000,000 transitions)", "buffer_size=N")

@@ -140,5 +140,36 @@ def test_train_dqn_on_the_driving_dict_observation_then_record(run_cli, tmp_path
     assert result.returncode == 0, result.stderr
     from PIL import Image
 
+    figures = json.loads("\n".join(result.stdout.strip().splitlines()[:-1]))
     with Image.open(tmp_path / "drive.gif") as image:
-        assert image.size == (3 * 256, 256) and image.n_frames > 1  # bird-eye | LIDAR | dashcam
+        assert image.size == (3 * 256, 256)  # bird-eye | LIDAR | dashcam
+        # PIL merges identical frames (a car standing still), so count time, not frames
+        duration = 0
+        for index in range(image.n_frames):
+            image.seek(index)
+            duration += image.info["duration"]
+    assert duration == (figures["mean_length"] + 1) * 100  # the reset frame and one per step, at 10 fps
+
+
+def test_train_dqn_on_the_driving_world_logs_route_and_collisions(run_cli, tmp_path):
+    result = run_cli("--env", "sb3_cv_rl/Driving-v0", "--timesteps", "400", "--output", "out", "--no-progress",
+                     "--eval-episodes", "1", "--hyperparams", "learning_starts=100", "buffer_size=1000",
+                     script="train.py")
+    assert result.returncode == 0, result.stderr
+    assert "replay buffer: LeanDictReplayBuffer, 1,000 transitions, 0.02 GB" in result.stderr
+    run_dir = only_run_dir(tmp_path / "out")
+    config = yaml.safe_load((run_dir / "config.yaml").read_text())
+    assert config["hyperparams"]["policy_kwargs"]["features_extractor_class"] == "MultiSensorExtractor"
+    assert config["reward_scale"] == 0.01
+    rows = (run_dir / "progress.csv").read_text().splitlines()
+    assert rows[0] == "episode,timesteps,return,length,wall_time_s,route_completion,collision,is_success"
+    assert len(rows) > 1
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert {"route_completion", "collision_rate", "success_rate"} <= set(summary)
+    from stable_baselines3 import DQN
+
+    from sb3_cv_rl.policies import LeanDictReplayBuffer, MultiSensorExtractor
+
+    model = DQN.load(run_dir / "model.zip", device="cpu")
+    assert isinstance(model.policy.q_net.features_extractor, MultiSensorExtractor)
+    assert model.replay_buffer_class is LeanDictReplayBuffer

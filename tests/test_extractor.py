@@ -149,6 +149,19 @@ def test_ppo_and_sac_train_with_it():
         seed=0, policy_kwargs={**SMALL, "net_arch": [16]}).learn(96)
 
 
+def test_a2c_td3_and_qrdqn_train_with_it():
+    from sb3_contrib import QRDQN
+    from stable_baselines3 import A2C, TD3
+
+    A2C("MultiInputPolicy", SmallDictEnv(), n_steps=16, seed=0, policy_kwargs={**SMALL, "net_arch": [16]}).learn(64)
+    TD3("MultiInputPolicy", SmallDictEnv(continuous=True), learning_starts=32, buffer_size=500, batch_size=16,
+        seed=0, policy_kwargs={**SMALL, "net_arch": [16]}).learn(64)
+    model = QRDQN("MultiInputPolicy", SmallDictEnv(), learning_starts=32, buffer_size=500, batch_size=16, seed=0,
+                  policy_kwargs={**SMALL, "n_quantiles": 5})
+    model.learn(64)
+    assert isinstance(model.policy.quantile_net.features_extractor, MultiSensorExtractor)
+
+
 def test_dqn_ppo_sac_on_the_driving_world():
     kwargs = dict(features_extractor_class=MultiSensorExtractor,
                   features_extractor_kwargs=dict(cnn="small", fusion="sum", fusion_dim=32), net_arch=[32])

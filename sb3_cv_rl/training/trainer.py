@@ -58,13 +58,13 @@ def check_replay_memory(learner_kwargs: dict[str, Any], env: Any) -> int:
     needed, buffer_name = algorithms.replay_memory(kwargs, env.observation_space, env.action_space)
     available = algorithms.available_memory()
     size = int(kwargs.get("buffer_size", 1_000_000))
-    print(f"replay buffer: {buffer_name}, {size:,} transitions, {needed / 1e9:.2f} GB"
-          + (f" of {available / 1e9:.1f} GB available" if available is not None else ""), file=sys.stderr)
     if available is not None and needed > available:
         raise UsageError(
             f"the replay buffer needs {needed / 1e9:.2f} GB ({size:,} transitions) but only "
             f"{available / 1e9:.2f} GB of memory is available; lower it with --hyperparams buffer_size=N"
         )
+    print(f"replay buffer: {buffer_name}, {size:,} transitions, {needed / 1e9:.2f} GB"
+          + (f" of {available / 1e9:.1f} GB available" if available is not None else ""), file=sys.stderr)
     return needed
 
 

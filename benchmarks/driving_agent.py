@@ -1,0 +1,149 @@
+"""Driving agents side by side on sb3_cv_rl/Driving-v0: the same steps, training seeds and
+evaluation seeds for
+
+  random      random actions (no training)
+  state       DQN on the state vector alone (observations=[state], MultiSensorExtractor's MLP)
+  combined    DQN with SB3's stock CombinedExtractor (NatureCNN per image, state flattened)
+  multi       DQN with MultiSensorExtractor, concat (train.py's preset)
+  book-sum    DQN with the book's design: book CNNs, branches added (fusion="sum", 512 wide)
+
+Every DQN agent is train.py's preset for the env with only the named change, trained through
+``train()`` (run folders under --output), then evaluated on 20 episodes seeded 10,000 + seed.
+Prints a Markdown table (route completion, collision rate, mean return, train steps/s, wall
+time; medians over seeds) and draws every agent's learning curve into one plot.
+
+    python benchmarks/driving_agent.py                          # 200k steps, seed 0, all agents
+    python benchmarks/driving_agent.py --steps 50k --agents state multi
+"""
+
+from __future__ import annotations
+
+import csv
+import statistics
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from sb3_cv_rl.cli import _timesteps
+from sb3_cv_rl.training.evaluation import evaluate
+from sb3_cv_rl.training.plots import rolling_mean
+from sb3_cv_rl.training.trainer import EVAL_SEED_OFFSET, TrainSettings, train
+from timing import Parser
+
+ENV_ID = "sb3_cv_rl/Driving-v0"
+EVAL_EPISODES = 20
+
+#: Each DQN agent: (env kwargs, --hyperparams overrides of train.py's preset).
+AGENTS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
+    "state": ({"observations": ["state"]}, {}),
+    "combined": ({}, {"policy_kwargs": {"features_extractor_class": "CombinedExtractor", "net_arch": [256]}}),
+    "multi": ({}, {}),
+    "book-sum": ({}, {"policy_kwargs": {"features_extractor_class": "MultiSensorExtractor",
+                                        "features_extractor_kwargs": {"cnn": "book", "fusion": "sum",
+                                                                      "fusion_dim": 512},
+                                        "net_arch": [256]}}),
+}
+NAMES = ["random", *AGENTS]
+
+
+class RandomAgent:
+    """SB3's ``predict`` with uniformly random actions."""
+
+    def __init__(self, action_space: gym.Space, seed: int) -> None:
+        self.action_space = action_space
+        self.action_space.seed(seed)
+
+    def predict(self, obs: Any, deterministic: bool = True) -> tuple[Any, None]:
+        return self.action_space.sample(), None
+
+
+def run_agent(name: str, seed: int, steps: int, output: Path) -> dict[str, Any]:
+    """Train (unless random) and evaluate one agent; its summary, plus its run folder."""
+    if name == "random":
+        env = gym.make(ENV_ID)
+        result = evaluate(RandomAgent(env.action_space, seed), env, EVAL_EPISODES, seed=seed + EVAL_SEED_OFFSET)
+        return {**result.summary(), "wall_time_s": None, "total_timesteps": 0, "run_dir": None}
+    env_kwargs, hyperparams = AGENTS[name]
+    summary = train(TrainSettings(env_id=ENV_ID, seed=seed, timesteps=steps, eval_episodes=EVAL_EPISODES,
+                                  output=str(output / name), env_kwargs=env_kwargs, hyperparams=hyperparams,
+                                  device="cpu", progress=False))
+    return summary
+
+
+def read_progress(run_dir: str) -> dict[str, np.ndarray]:
+    with open(Path(run_dir) / "progress.csv") as handle:
+        rows = list(csv.DictReader(handle))
+    return {key: np.array([float(row[key]) for row in rows]) for key in ("timesteps", "return", "route_completion",
+                                                                        "collision")}
+
+
+def plot(curves: dict[str, list[dict[str, np.ndarray]]], path: Path, steps: int) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(3, 1, figsize=(8, 9), sharex=True)
+    for (name, runs), colour in zip(curves.items(), plt.rcParams["axes.prop_cycle"].by_key()["color"]):
+        for index, progress in enumerate(runs):
+            window = max(1, min(50, len(progress["return"]) // 10))
+            for axis, key in zip(axes, ("return", "route_completion", "collision")):
+                axis.plot(progress["timesteps"], rolling_mean(progress[key], window), color=colour,
+                          label=name if index == 0 else None, linewidth=1.8)
+    for axis, label in zip(axes, ("episode return", "route completion", "collision rate")):
+        axis.set_ylabel(label)
+        axis.grid(alpha=0.3)
+    axes[1].set_ylim(-0.02, 1.02)
+    axes[2].set_ylim(-0.02, 1.02)
+    axes[0].legend(loc="best")
+    axes[0].set_title(f"{ENV_ID}: training episodes, rolling means (50 episodes), {steps:,} steps")
+    axes[-1].set_xlabel("timesteps")
+    figure.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=100)
+    plt.close(figure)
+
+
+def fmt(values: list[float | None], spec: str) -> str:
+    present = [v for v in values if v is not None]
+    if not present:
+        return "–"
+    text = format(statistics.median(present), spec)
+    return text if len(present) == 1 else f"{text} [{format(min(present), spec)}–{format(max(present), spec)}]"
+
+
+def main() -> None:
+    parser = Parser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=_timesteps, default=200_000, help="training steps per agent (default 200k)")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="training seeds (default 0)")
+    parser.add_argument("--agents", nargs="+", choices=NAMES, default=NAMES, help="agents to run (default all)")
+    parser.add_argument("--output", type=Path, default=Path("runs/driving_agent"), help="root of the run folders")
+    parser.add_argument("--plot", type=Path, default=Path("docs/driving_agents.png"), help="where the plot goes")
+    args = parser.parse_args()
+
+    results: dict[str, list[dict[str, Any]]] = {}
+    for seed in args.seeds:  # one seed of every agent before the next seed: a busy stretch hits one of each
+        for name in args.agents:
+            results.setdefault(name, []).append(run_agent(name, seed, args.steps, args.output))
+    curves = {name: [read_progress(s["run_dir"]) for s in runs] for name, runs in results.items()
+              if runs[0]["run_dir"] is not None}
+    if curves:
+        plot(curves, args.plot, args.steps)
+
+    print(f"{ENV_ID}, {args.steps:,} training steps, seeds {args.seeds}, {EVAL_EPISODES} deterministic "
+          f"evaluation episodes seeded 10,000 + seed; medians over seeds [min–max]\n")
+    print("| agent | route completion | collision rate | mean return | train steps/s | wall time (s) |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: |")
+    for name, runs in results.items():
+        speeds = [s["total_timesteps"] / s["wall_time_s"] if s["wall_time_s"] else None for s in runs]
+        print(f"| {name} | {fmt([s['route_completion'] for s in runs], '.3f')} | "
+              f"{fmt([s['collision_rate'] for s in runs], '.2f')} | {fmt([s['mean_return'] for s in runs], '.0f')} | "
+              f"{fmt(speeds, '.0f')} | {fmt([s['wall_time_s'] for s in runs], '.0f')} |")
+    if curves:
+        print(f"\nlearning curves: {args.plot}")
+
+
+if __name__ == "__main__":
+    main()
