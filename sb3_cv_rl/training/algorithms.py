@@ -147,17 +147,23 @@ def available_memory() -> int | None:
 
 
 def build_learner(
-    algo: str, env: Any, learner_kwargs: dict[str, Any], seed: int, device: str, policy: str | None
+    algo: str, env: Any, learner_kwargs: dict[str, Any], seed: int, device: str, policy: str | None,
+    double_q: bool = False,
 ) -> Any:
-    """A fresh learner; a value the learner rejects becomes a :class:`UsageError`."""
+    """A fresh learner; a value the learner rejects becomes a :class:`UsageError`.
+
+    :param double_q: DQN with Double-DQN targets (:class:`~sb3_cv_rl.policies.DoubleDQN`).
+    """
     try:
         if algo == "qlearning":
             return QLearner(env, seed=seed, **learner_kwargs)
         from stable_baselines3 import DQN
 
+        from sb3_cv_rl.policies import DoubleDQN
+
         single = env.envs[0] if hasattr(env, "envs") else env
         kwargs = dqn_kwargs(learner_kwargs, single.observation_space)
-        return DQN(policy_for(single, policy), env, seed=seed, device=device, verbose=0, **kwargs)
+        return (DoubleDQN if double_q else DQN)(policy_for(single, policy), env, seed=seed, device=device, verbose=0, **kwargs)
     except (TypeError, ValueError, AssertionError) as error:
         raise UsageError(f"cannot build {algo} with {learner_kwargs}: {error}") from error
 

@@ -11,7 +11,7 @@ import yaml
 from sb3_cv_rl.errors import UsageError
 
 #: Keys of a preset that configure the run rather than the learner's constructor.
-RUN_KEYS = ("n_timesteps", "eval_episodes", "policy", "reward_scale")
+RUN_KEYS = ("n_timesteps", "eval_episodes", "policy", "reward_scale", "double_q")
 
 
 @dataclass
@@ -24,6 +24,7 @@ class Preset:
     eval_episodes: int
     policy: str | None
     reward_scale: float = 1.0
+    double_q: bool = False
     learner_kwargs: dict[str, Any] = field(default_factory=dict)
 
 
@@ -91,4 +92,7 @@ def resolve_preset(
     reward_scale = settings.pop("reward_scale", 1.0)
     if not isinstance(reward_scale, (int, float)) or isinstance(reward_scale, bool) or not reward_scale > 0:
         raise UsageError(f"reward_scale must be a number > 0, got {reward_scale!r}")
-    return Preset(algo, env_id, int(n_timesteps), int(eval_episodes), policy, float(reward_scale), settings)
+    double_q = settings.pop("double_q", False)
+    if not isinstance(double_q, bool):
+        raise UsageError(f"double_q must be true or false, got {double_q!r}")
+    return Preset(algo, env_id, int(n_timesteps), int(eval_episodes), policy, float(reward_scale), double_q, settings)

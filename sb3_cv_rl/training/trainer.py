@@ -121,7 +121,8 @@ def train(settings: TrainSettings) -> dict[str, Any]:
     else:
         train_env = make_vec_env(settings.env_id, settings.env_kwargs, settings.n_envs, settings.seed, log,
                                  reward_scale=preset.reward_scale)
-    model = algorithms.build_learner(algo, train_env, preset.learner_kwargs, settings.seed, settings.device, policy)
+    model = algorithms.build_learner(algo, train_env, preset.learner_kwargs, settings.seed, settings.device, policy,
+                                     double_q=preset.double_q)
     folder = runs.RunFolder(settings.output, settings.env_id, algo, settings.seed)
     try:
         config = {
@@ -132,6 +133,7 @@ def train(settings: TrainSettings) -> dict[str, Any]:
             "eval_episodes": eval_episodes,
             "policy": policy,
             "reward_scale": preset.reward_scale,
+            "double_q": preset.double_q,
             "hyperparams": preset.learner_kwargs,
             "hyperparams_overrides": settings.hyperparams,
             "sb3_cv_rl_version": sb3_cv_rl.__version__,

@@ -5,6 +5,7 @@
 #   policy         "auto" picks MlpPolicy (vectors), CnnPolicy (images), MultiInputPolicy (Dict)
 #   reward_scale   the learner sees reward * reward_scale (progress.csv and evaluation keep the
 #                  env's own rewards)
+#   double_q       Double-DQN targets (sb3_cv_rl.policies.DoubleDQN; saves load with DQN.load)
 # Classes are named as strings: policy_kwargs.features_extractor_class (MultiSensorExtractor,
 # CombinedExtractor, ...) and replay_buffer_class (Dict observations default to
 # LeanDictReplayBuffer, which stores each observation once).
@@ -14,6 +15,7 @@ default:
   eval_episodes: 10
   policy: auto
   reward_scale: 1.0
+  double_q: false
   learning_rate: 0.0001
   buffer_size: 100000
   learning_starts: 1000

@@ -1,0 +1,45 @@
+"""``DoubleDQN``: SB3's DQN with Double-DQN targets (van Hasselt et al. 2016).
+
+DQN's target ``r + gamma * max_a Q_target(s', a)`` picks and evaluates the next action with
+the same network, which over-estimates; Double DQN picks it with the online network and
+evaluates it with the target network: ``r + gamma * Q_target(s', argmax_a Q(s', a))``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch as th
+from stable_baselines3 import DQN
+from stable_baselines3.common.type_aliases import DictReplayBufferSamples, ReplayBufferSamples
+from torch.nn import functional as F
+
+
+class DoubleDQN(DQN):
+    """SB3's ``DQN`` (same arguments, same saved files: ``DQN.load`` reads them) whose targets
+    are Double DQN's."""
+
+    def td_targets(self, batch: DictReplayBufferSamples | ReplayBufferSamples) -> th.Tensor:
+        """``r + gamma * Q_target(s', argmax_a Q(s', a))`` for a sampled batch, (N, 1)."""
+        discounts = batch.discounts if batch.discounts is not None else self.gamma
+        with th.no_grad():
+            next_actions = self.q_net(batch.next_observations).argmax(dim=1, keepdim=True)
+            next_values = th.gather(self.q_net_target(batch.next_observations), dim=1, index=next_actions)
+            return batch.rewards + (1 - batch.dones) * discounts * next_values
+
+    def train(self, gradient_steps: int, batch_size: int = 100) -> None:
+        self.policy.set_training_mode(True)
+        self._update_learning_rate(self.policy.optimizer)
+        losses = []
+        for _ in range(gradient_steps):
+            batch = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
+            targets = self.td_targets(batch)
+            values = th.gather(self.q_net(batch.observations), dim=1, index=batch.actions.long())
+            loss = F.smooth_l1_loss(values, targets)
+            losses.append(loss.item())
+            self.policy.optimizer.zero_grad()
+            loss.backward()
+            th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
+            self.policy.optimizer.step()
+        self._n_updates += gradient_steps
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/loss", np.mean(losses))
