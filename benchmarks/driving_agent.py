@@ -9,16 +9,21 @@ evaluation seeds for
 
 Every DQN agent is train.py's preset for the env with only the named change, trained through
 ``train()`` (run folders under --output), then evaluated on 20 episodes seeded 10,000 + seed.
-Prints a Markdown table (route completion, collision rate, mean return, train steps/s, wall
-time; medians over seeds) and draws every agent's learning curve into one plot.
+Each agent's figures are saved as ``<output>/results/<agent>-<steps>-s<seed>.json`` when it
+is done, and the Markdown table (route completion, collision rate, mean return, train steps/s,
+wall time; medians over seeds) and the plot of every agent's learning curves cover every result
+saved there for the same number of steps. So agents can run in separate processes (one per
+core) and the last one prints the whole table.
 
     python benchmarks/driving_agent.py                          # 200k steps, seed 0, all agents
-    python benchmarks/driving_agent.py --steps 50k --agents state multi
+    python benchmarks/driving_agent.py --steps 100k --agents state multi
+    python benchmarks/driving_agent.py --steps 100k --agents    # only the table of saved results
 """
 
 from __future__ import annotations
 
 import csv
+import json
 import statistics
 from pathlib import Path
 from typing import Any
@@ -118,21 +123,31 @@ def main() -> None:
     parser = Parser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=_timesteps, default=200_000, help="training steps per agent (default 200k)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="training seeds (default 0)")
-    parser.add_argument("--agents", nargs="+", choices=NAMES, default=NAMES, help="agents to run (default all)")
+    parser.add_argument("--agents", nargs="*", choices=NAMES, default=NAMES,
+                        help="agents to run (default all; none: only print the saved results)")
     parser.add_argument("--output", type=Path, default=Path("runs/driving_agent"), help="root of the run folders")
     parser.add_argument("--plot", type=Path, default=Path("docs/driving_agents.png"), help="where the plot goes")
     args = parser.parse_args()
 
-    results: dict[str, list[dict[str, Any]]] = {}
+    saved = args.output / "results"
+    saved.mkdir(parents=True, exist_ok=True)
     for seed in args.seeds:  # one seed of every agent before the next seed: a busy stretch hits one of each
         for name in args.agents:
-            results.setdefault(name, []).append(run_agent(name, seed, args.steps, args.output))
+            summary = run_agent(name, seed, args.steps, args.output)
+            (saved / f"{name}-{args.steps}-s{seed}.json").write_text(json.dumps({**summary, "seed": seed}))
+    results: dict[str, list[dict[str, Any]]] = {}
+    for name in NAMES:
+        for path in sorted(saved.glob(f"{name}-{args.steps}-s*.json")):
+            results.setdefault(name, []).append(json.loads(path.read_text()))
+    if not results:
+        raise SystemExit(f"no saved results for {args.steps} steps under {saved}")
+    seeds = sorted({s["seed"] for runs in results.values() for s in runs})
     curves = {name: [read_progress(s["run_dir"]) for s in runs] for name, runs in results.items()
               if runs[0]["run_dir"] is not None}
     if curves:
         plot(curves, args.plot, args.steps)
 
-    print(f"{ENV_ID}, {args.steps:,} training steps, seeds {args.seeds}, {EVAL_EPISODES} deterministic "
+    print(f"{ENV_ID}, {args.steps:,} training steps, seeds {seeds}, {EVAL_EPISODES} deterministic "
           f"evaluation episodes seeded 10,000 + seed; medians over seeds [min–max]\n")
     print("| agent | route completion | collision rate | mean return | train steps/s | wall time (s) |")
     print("| --- | ---: | ---: | ---: | ---: | ---: |")

@@ -88,7 +88,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     evaluate = commands.add_parser("evaluate", help="play deterministic episodes with a trained model")
     evaluate.add_argument("model", metavar="RUN_DIR_OR_MODEL",
-                          help="a run folder made by train.py, or its model.zip / qtable.npz")
+                          help="a run folder made by train.py (its best_model.zip where it has one, else "
+                               "model.zip / qtable.npz), or a model file")
     evaluate.add_argument("--episodes", type=_positive_int, default=None, metavar="N",
                           help="episodes to play (default: the run's eval_episodes, or 10)")
     evaluate.add_argument("--seed", type=int, default=None, metavar="S",
@@ -145,10 +146,10 @@ def run_train(args: argparse.Namespace) -> int:
 
 def _locate_run(target: Path) -> tuple[Path | None, Path]:
     """(run folder or None, model file) for a run folder or a model file path."""
-    from sb3_cv_rl.training.algorithms import MODEL_FILES
+    from sb3_cv_rl.training.algorithms import BEST_MODEL_FILE, MODEL_FILES
 
     if target.is_dir():
-        for name in MODEL_FILES.values():
+        for name in (BEST_MODEL_FILE, *MODEL_FILES.values()):  # the best model where the run kept one
             if (target / name).is_file():
                 return target, target / name
         raise UsageError(f"{target} holds no model.zip or qtable.npz; is it a run folder made by train.py?")

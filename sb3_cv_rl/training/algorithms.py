@@ -15,6 +15,8 @@ from sb3_cv_rl.training.env_factory import space_kind
 
 ALGOS = ("qlearning", "dqn")
 MODEL_FILES = {"qlearning": "qtable.npz", "dqn": "model.zip"}
+#: The best model of the periodic evaluations (preset key ``eval_every``), beside the last one.
+BEST_MODEL_FILE = "best_model.zip"
 POLICY_BY_SPACE = {"vector": "MlpPolicy", "discrete": "MlpPolicy", "image": "CnnPolicy", "dict": "MultiInputPolicy"}
 
 # Constructor arguments the run sets itself, so --hyperparams may not.
@@ -173,11 +175,9 @@ def save_learner(algo: str, model: Any, run_dir: Path) -> Path:
     path = run_dir / MODEL_FILES[algo]
     if algo == "qlearning":
         return model.save(path)
-    # SB3 appends ".zip" to a name without it, so the temporary name keeps the suffix
-    temporary = run_dir / f".tmp-{os.getpid()}-{path.name}"
-    model.save(temporary)
-    os.replace(temporary, path)
-    return path
+    from sb3_cv_rl.training.callbacks import save_sb3_model
+
+    return save_sb3_model(model, path)
 
 
 def load_learner(path: Path, env: gym.Env | None = None, device: str = "auto") -> tuple[str, Any]:

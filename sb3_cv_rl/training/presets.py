@@ -11,7 +11,8 @@ import yaml
 from sb3_cv_rl.errors import UsageError
 
 #: Keys of a preset that configure the run rather than the learner's constructor.
-RUN_KEYS = ("n_timesteps", "eval_episodes", "policy", "reward_scale", "double_q")
+RUN_KEYS = ("n_timesteps", "eval_episodes", "policy", "reward_scale", "double_q", "eval_every",
+            "eval_every_episodes")
 
 
 @dataclass
@@ -25,6 +26,8 @@ class Preset:
     policy: str | None
     reward_scale: float = 1.0
     double_q: bool = False
+    eval_every: int = 0
+    eval_every_episodes: int = 10
     learner_kwargs: dict[str, Any] = field(default_factory=dict)
 
 
@@ -95,4 +98,10 @@ def resolve_preset(
     double_q = settings.pop("double_q", False)
     if not isinstance(double_q, bool):
         raise UsageError(f"double_q must be true or false, got {double_q!r}")
-    return Preset(algo, env_id, int(n_timesteps), int(eval_episodes), policy, float(reward_scale), double_q, settings)
+    eval_every = settings.pop("eval_every", 0)
+    eval_every_episodes = settings.pop("eval_every_episodes", 10)
+    for key, value in (("eval_every", eval_every), ("eval_every_episodes", eval_every_episodes)):
+        if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+            raise UsageError(f"{key} must be an integer >= 0, got {value!r}")
+    return Preset(algo, env_id, int(n_timesteps), int(eval_episodes), policy, float(reward_scale), double_q,
+                  eval_every, max(1, eval_every_episodes), settings)

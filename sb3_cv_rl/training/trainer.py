@@ -9,17 +9,21 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import cv2
+from stable_baselines3.common.callbacks import CallbackList
 
 import sb3_cv_rl
 from sb3_cv_rl.errors import UsageError
 from sb3_cv_rl.training import algorithms, plots, runs
 from sb3_cv_rl.training.env_factory import make_env, make_vec_env, resolve_env_id
+from sb3_cv_rl.training.callbacks import KeepBestModel, SaveProgress
 from sb3_cv_rl.training.episode_log import EpisodeLog, RecordEpisodes
 from sb3_cv_rl.training.evaluation import evaluate, grid_map
 from sb3_cv_rl.training.presets import resolve_preset
 
 #: Evaluation episodes are seeded apart from training's, so they are fresh episodes.
 EVAL_SEED_OFFSET = 10_000
+#: The periodic evaluations that pick the best model play episodes apart from both.
+BEST_MODEL_SEED_OFFSET = 20_000
 
 
 @dataclass
@@ -134,6 +138,8 @@ def train(settings: TrainSettings) -> dict[str, Any]:
             "policy": policy,
             "reward_scale": preset.reward_scale,
             "double_q": preset.double_q,
+            "eval_every": preset.eval_every,
+            "eval_every_episodes": preset.eval_every_episodes,
             "hyperparams": preset.learner_kwargs,
             "hyperparams_overrides": settings.hyperparams,
             "sb3_cv_rl_version": sb3_cv_rl.__version__,
@@ -143,13 +149,18 @@ def train(settings: TrainSettings) -> dict[str, Any]:
 
         # 3. Learn; Ctrl-C stops learning but still saves what was learnt.
         interrupted = False
+        keep_best: KeepBestModel | None = None
         start = time.perf_counter()
         try:
             if algo == "dqn":
-                from sb3_cv_rl.training.callbacks import SaveProgress
-
-                progress = SaveProgress(log, folder.file(runs.PROGRESS_FILE), every_steps=max(1_000, total_timesteps // 50))
-                model.learn(total_timesteps=total_timesteps, progress_bar=settings.progress, callback=progress)
+                callbacks = [SaveProgress(log, folder.file(runs.PROGRESS_FILE), every_steps=max(1_000, total_timesteps // 50))]
+                if preset.eval_every > 0:
+                    best_env = make_env(settings.env_id, settings.env_kwargs)
+                    keep_best = KeepBestModel(best_env, folder.file(algorithms.BEST_MODEL_FILE), preset.eval_every,
+                                              preset.eval_every_episodes, seed=settings.seed + BEST_MODEL_SEED_OFFSET)
+                    callbacks.append(keep_best)
+                model.learn(total_timesteps=total_timesteps, progress_bar=settings.progress,
+                            callback=CallbackList(callbacks))
             else:
                 model.learn(total_timesteps=total_timesteps, progress_bar=settings.progress)
         except KeyboardInterrupt:
@@ -177,11 +188,21 @@ def train(settings: TrainSettings) -> dict[str, Any]:
             "train_episodes": len(log.rows),
             "interrupted": interrupted,
         }
+        evaluated = model
+        if keep_best is not None:
+            keep_best.env.close()
+            summary["best_model_history"] = keep_best.history
+            if keep_best.best_step is not None:
+                # the final evaluation plays the best model, on episodes it was not chosen on
+                summary["evaluated_model"] = algorithms.BEST_MODEL_FILE
+                summary["best_model_step"] = keep_best.best_step
+                evaluated = algorithms.load_learner(folder.file(algorithms.BEST_MODEL_FILE), device=settings.device)[1]
+        summary.setdefault("evaluated_model", algorithms.MODEL_FILES[algo])
         evaluation = None
         if not interrupted and eval_episodes > 0:
             eval_env = make_env(settings.env_id, settings.env_kwargs)
             try:
-                evaluation = evaluate(model, eval_env, eval_episodes, seed=settings.seed + EVAL_SEED_OFFSET,
+                evaluation = evaluate(evaluated, eval_env, eval_episodes, seed=settings.seed + EVAL_SEED_OFFSET,
                                       progress_bar=settings.progress and eval_episodes >= 50)
             except KeyboardInterrupt:
                 summary["interrupted"] = True

@@ -6,6 +6,9 @@
 #   reward_scale   the learner sees reward * reward_scale (progress.csv and evaluation keep the
 #                  env's own rewards)
 #   double_q       Double-DQN targets (sb3_cv_rl.policies.DoubleDQN; saves load with DQN.load)
+#   eval_every     every this many steps, play eval_every_episodes deterministic episodes and
+#                  keep the best model as best_model.zip (0: off); the final evaluation then
+#                  plays best_model.zip
 # Classes are named as strings: policy_kwargs.features_extractor_class (MultiSensorExtractor,
 # CombinedExtractor, ...) and replay_buffer_class (Dict observations default to
 # LeanDictReplayBuffer, which stores each observation once).
@@ -16,6 +19,8 @@ default:
   policy: auto
   reward_scale: 1.0
   double_q: false
+  eval_every: 0
+  eval_every_episodes: 10
   learning_rate: 0.0001
   buffer_size: 100000
   learning_starts: 1000
@@ -55,6 +60,8 @@ sb3_cv_rl/Driving-v0:
   eval_episodes: 20
   policy: MultiInputPolicy
   reward_scale: 0.01
+  eval_every: 10000
+  eval_every_episodes: 10
   learning_rate: 0.0003
   buffer_size: 100000
   learning_starts: 5000
