@@ -55,3 +55,41 @@ def test_summary_line_mentions_every_figure():
                          "eval_episodes": 4, "total_timesteps": 10, "wall_time_s": 1.0, "run_dir": "runs/x"})
     assert line == ("E dqn seed 1: mean return 2.000 ± 0.500 success 0.250 route 0.500 collisions 0.100 "
                     "over 4 episodes | 10 steps in 1.0 s | runs/x")
+
+
+def test_periodic_evaluations_keep_the_best_model_and_the_final_evaluation_plays_it(tmp_path):
+    from stable_baselines3 import DQN
+
+    from sb3_cv_rl.training.env_factory import make_env
+    from sb3_cv_rl.training.evaluation import evaluate
+    from sb3_cv_rl.training.trainer import EVAL_SEED_OFFSET
+
+    summary = train(TrainSettings(env_id="CartPole-v1", timesteps=3000, eval_episodes=3, output=str(tmp_path),
+                                  progress=False, hyperparams={"eval_every": 1000, "eval_every_episodes": 2,
+                                                               "learning_starts": 200, "learning_rate": 0.003}))
+    history = summary["best_model_history"]
+    assert [h["timesteps"] for h in history] == [1000, 2000, 3000]
+    best = max(history, key=lambda h: h["mean_return"])  # the first of equals
+    assert summary["best_model_step"] == best["timesteps"]
+    assert summary["evaluated_model"] == "best_model.zip"
+    run_dir = tmp_path / "CartPole-v1" / summary["run_dir"].split("/")[-1]
+    assert {"best_model.zip", "model.zip"} <= {p.name for p in run_dir.iterdir()}
+    replay = evaluate(DQN.load(run_dir / "best_model.zip"), make_env("CartPole-v1"), 3, seed=EVAL_SEED_OFFSET)
+    assert replay.summary()["mean_return"] == summary["mean_return"]
+
+
+def test_the_learner_sees_scaled_rewards_and_the_log_the_envs_own():
+    import numpy as np
+
+    from sb3_cv_rl.training.env_factory import make_vec_env
+    from sb3_cv_rl.training.episode_log import EpisodeLog
+
+    log = EpisodeLog()
+    env = make_vec_env("CartPole-v1", {}, 1, 0, log, reward_scale=0.25)
+    env.reset()
+    total = 0.0
+    while not log.rows:
+        _, reward, _, _ = env.step(np.array([0]))
+        total += float(reward[0])
+    assert log.rows[0]["return"] == log.rows[0]["length"]  # CartPole's +1 a step
+    assert total == 0.25 * log.rows[0]["length"]

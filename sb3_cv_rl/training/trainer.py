@@ -9,7 +9,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import cv2
-from stable_baselines3.common.callbacks import CallbackList
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
 import sb3_cv_rl
 from sb3_cv_rl.errors import UsageError
@@ -18,7 +18,7 @@ from sb3_cv_rl.training.env_factory import make_env, make_vec_env, resolve_env_i
 from sb3_cv_rl.training.callbacks import KeepBestModel, SaveProgress
 from sb3_cv_rl.training.episode_log import EpisodeLog, RecordEpisodes
 from sb3_cv_rl.training.evaluation import evaluate, grid_map
-from sb3_cv_rl.training.presets import resolve_preset
+from sb3_cv_rl.training.presets import Preset, resolve_preset
 
 #: Evaluation episodes are seeded apart from training's, so they are fresh episodes.
 EVAL_SEED_OFFSET = 10_000
@@ -70,6 +70,39 @@ def check_replay_memory(learner_kwargs: dict[str, Any], env: Any) -> int:
     print(f"replay buffer: {buffer_name}, {size:,} transitions, {needed / 1e9:.2f} GB"
           + (f" of {available / 1e9:.1f} GB available" if available is not None else ""), file=sys.stderr)
     return needed
+
+
+def dqn_callbacks(settings: TrainSettings, preset: Preset, folder: runs.RunFolder, log: EpisodeLog,
+                  total_timesteps: int) -> tuple[CallbackList, KeepBestModel | None]:
+    """What a DQN run does while it learns: rewrite ``progress.csv`` 50 times, and with the
+    preset's ``eval_every`` evaluate periodically and keep the best model."""
+    callbacks: list[BaseCallback] = [
+        SaveProgress(log, folder.file(runs.PROGRESS_FILE), every_steps=max(1_000, total_timesteps // 50))
+    ]
+    keep_best = None
+    if preset.eval_every > 0:
+        keep_best = KeepBestModel(make_env(settings.env_id, settings.env_kwargs), folder.file(algorithms.BEST_MODEL_FILE),
+                                  preset.eval_every, preset.eval_every_episodes,
+                                  seed=settings.seed + BEST_MODEL_SEED_OFFSET)
+        callbacks.append(keep_best)
+    return CallbackList(callbacks), keep_best
+
+
+def final_evaluation(model: Any, settings: TrainSettings, episodes: int, summary: dict[str, Any]) -> Any:
+    """Play ``episodes`` deterministic episodes seeded ``seed + EVAL_SEED_OFFSET``; None when
+    there are none or Ctrl-C skipped them (then ``summary["interrupted"]`` is set)."""
+    if episodes == 0:
+        return None
+    eval_env = make_env(settings.env_id, settings.env_kwargs)
+    try:
+        return evaluate(model, eval_env, episodes, seed=settings.seed + EVAL_SEED_OFFSET,
+                        progress_bar=settings.progress and episodes >= 50)
+    except KeyboardInterrupt:
+        summary["interrupted"] = True
+        print("\ninterrupted: evaluation skipped", file=sys.stderr)
+        return None
+    finally:
+        eval_env.close()
 
 
 def summary_line(summary: dict[str, Any]) -> str:
@@ -153,14 +186,8 @@ def train(settings: TrainSettings) -> dict[str, Any]:
         start = time.perf_counter()
         try:
             if algo == "dqn":
-                callbacks = [SaveProgress(log, folder.file(runs.PROGRESS_FILE), every_steps=max(1_000, total_timesteps // 50))]
-                if preset.eval_every > 0:
-                    best_env = make_env(settings.env_id, settings.env_kwargs)
-                    keep_best = KeepBestModel(best_env, folder.file(algorithms.BEST_MODEL_FILE), preset.eval_every,
-                                              preset.eval_every_episodes, seed=settings.seed + BEST_MODEL_SEED_OFFSET)
-                    callbacks.append(keep_best)
-                model.learn(total_timesteps=total_timesteps, progress_bar=settings.progress,
-                            callback=CallbackList(callbacks))
+                callback, keep_best = dqn_callbacks(settings, preset, folder, log, total_timesteps)
+                model.learn(total_timesteps=total_timesteps, progress_bar=settings.progress, callback=callback)
             else:
                 model.learn(total_timesteps=total_timesteps, progress_bar=settings.progress)
         except KeyboardInterrupt:
@@ -189,6 +216,7 @@ def train(settings: TrainSettings) -> dict[str, Any]:
             "interrupted": interrupted,
         }
         evaluated = model
+        summary["evaluated_model"] = algorithms.MODEL_FILES[algo]
         if keep_best is not None:
             keep_best.env.close()
             summary["best_model_history"] = keep_best.history
@@ -197,18 +225,7 @@ def train(settings: TrainSettings) -> dict[str, Any]:
                 summary["evaluated_model"] = algorithms.BEST_MODEL_FILE
                 summary["best_model_step"] = keep_best.best_step
                 evaluated = algorithms.load_learner(folder.file(algorithms.BEST_MODEL_FILE), device=settings.device)[1]
-        summary.setdefault("evaluated_model", algorithms.MODEL_FILES[algo])
-        evaluation = None
-        if not interrupted and eval_episodes > 0:
-            eval_env = make_env(settings.env_id, settings.env_kwargs)
-            try:
-                evaluation = evaluate(evaluated, eval_env, eval_episodes, seed=settings.seed + EVAL_SEED_OFFSET,
-                                      progress_bar=settings.progress and eval_episodes >= 50)
-            except KeyboardInterrupt:
-                summary["interrupted"] = True
-                print("\ninterrupted: evaluation skipped", file=sys.stderr)
-            finally:
-                eval_env.close()
+        evaluation = None if interrupted else final_evaluation(evaluated, settings, eval_episodes, summary)
         if evaluation is None:
             summary.update({"eval_episodes": 0, "mean_return": None, "std_return": None})
         else:
