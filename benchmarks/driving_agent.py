@@ -32,7 +32,7 @@ import gymnasium as gym
 import numpy as np
 
 from sb3_cv_rl.cli import _timesteps
-from sb3_cv_rl.training.evaluation import evaluate
+from sb3_cv_rl.training.evaluation import RandomAgent, evaluate
 from sb3_cv_rl.training.plots import rolling_mean
 from sb3_cv_rl.training.trainer import EVAL_SEED_OFFSET, TrainSettings, train
 from timing import Parser
@@ -53,22 +53,12 @@ AGENTS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
 NAMES = ["random", *AGENTS]
 
 
-class RandomAgent:
-    """SB3's ``predict`` with uniformly random actions."""
-
-    def __init__(self, action_space: gym.Space, seed: int) -> None:
-        self.action_space = action_space
-        self.action_space.seed(seed)
-
-    def predict(self, obs: Any, deterministic: bool = True) -> tuple[Any, None]:
-        return self.action_space.sample(), None
-
-
 def run_agent(name: str, seed: int, steps: int, output: Path) -> dict[str, Any]:
     """Train (unless random) and evaluate one agent; its summary, plus its run folder."""
     if name == "random":
         env = gym.make(ENV_ID)
-        result = evaluate(RandomAgent(env.action_space, seed), env, EVAL_EPISODES, seed=seed + EVAL_SEED_OFFSET)
+        env.action_space.seed(seed)
+        result = evaluate(RandomAgent(env.action_space), env, EVAL_EPISODES, seed=seed + EVAL_SEED_OFFSET)
         return {**result.summary(), "wall_time_s": None, "total_timesteps": 0, "run_dir": None}
     env_kwargs, hyperparams = AGENTS[name]
     summary = train(TrainSettings(env_id=ENV_ID, seed=seed, timesteps=steps, eval_episodes=EVAL_EPISODES,

@@ -174,16 +174,6 @@ def _make_env_for(env_id: str, env_kwargs: dict, record: bool):
     return env
 
 
-class _RandomAgent:
-    """SB3's ``predict`` over uniformly random actions, for recording an env without a model."""
-
-    def __init__(self, action_space) -> None:
-        self.action_space = action_space
-
-    def predict(self, observation, deterministic: bool = True):
-        return self.action_space.sample(), None
-
-
 def run_evaluate(args: argparse.Namespace) -> int:
     import yaml
 
@@ -228,7 +218,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
 def run_record(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
-    from sb3_cv_rl.training.evaluation import evaluate
+    from sb3_cv_rl.training.evaluation import RandomAgent, evaluate
     from sb3_cv_rl.training.presets import parse_assignments
     from sb3_cv_rl.training.video import save_gif
 
@@ -236,7 +226,7 @@ def run_record(args: argparse.Namespace) -> int:
     env = _make_env_for(args.env, parse_assignments(args.env_kwargs, "--env-kwargs"), record=True)
     env = gym.wrappers.TimeLimit(env, args.max_steps)
     env.action_space.seed(args.seed)
-    result = evaluate(_RandomAgent(env.action_space), env, args.episodes, seed=args.seed,
+    result = evaluate(RandomAgent(env.action_space), env, args.episodes, seed=args.seed,
                       record_episodes=args.episodes)
     env.close()
     path = save_gif(result.frames, args.out, fps=args.fps)

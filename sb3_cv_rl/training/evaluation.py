@@ -42,6 +42,17 @@ class EvaluationResult:
         return result
 
 
+class RandomAgent:
+    """SB3's ``predict`` over uniformly random actions (``action_space.sample()``), for
+    recording an env without a model and as a benchmark baseline."""
+
+    def __init__(self, action_space: gym.Space) -> None:
+        self.action_space = action_space
+
+    def predict(self, observation: Any, deterministic: bool = True) -> tuple[Any, None]:
+        return self.action_space.sample(), None
+
+
 def grid_map(env: gym.Env) -> np.ndarray | None:
     """The cell map ``desc`` of a toy_text grid whose states are its cells (FrozenLake, the
     grid world), or None for any other env (Taxi's ``desc`` is a picture, not its states)."""
