@@ -2,6 +2,10 @@
 evaluation seeds for
 
   random      random actions (no training)
+  rules       a hand-written driver that reads the simulator's state (no training, not an
+              agent one could deploy: the upper reference): steers on the lane error, holds
+              7.5 m/s, 5 m/s within 25 m of an intersection, and brakes for the car ahead
+              and for an intersection that a car holds or crosses
   state       DQN on the state vector alone (observations=[state], MultiSensorExtractor's MLP)
   combined    DQN with SB3's stock CombinedExtractor (NatureCNN per image, state flattened)
   multi       DQN with MultiSensorExtractor, concat (train.py's preset)
@@ -50,15 +54,59 @@ AGENTS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
                                                                       "fusion_dim": 512},
                                         "net_arch": [256]}}),
 }
-NAMES = ["random", *AGENTS]
+NAMES = ["random", "rules", *AGENTS]
+
+CRUISE_SPEED, APPROACH_SPEED, APPROACH_DISTANCE = 7.5, 5.0, 25.0  # [m/s], [m/s], [m]
+
+
+class RulesDriver:
+    """``predict`` of a driver that reads the driving world's own state: lane error and speed
+    from the ``state`` vector, and from the simulator the next intersection (connector lane) on
+    the route and whether a traffic car holds or drives a conflicting one."""
+
+    def __init__(self, env: gym.Env) -> None:
+        self.world = env.unwrapped
+        self.n_steer = len(self.world.config.discrete_steer)
+
+    def _intersection_ahead(self, speed: float) -> tuple[float | None, bool]:
+        """Distance to the next connector lane of the route within 3 lanes, and whether it is
+        busy close enough to matter (braking at 1 m/s^2 from ``speed``)."""
+        world = self.world
+        network, route, progress, traffic = world._network, world._route, world._progress, world._traffic
+        position = route.position_at(progress)
+        for index in range(position, min(position + 3, len(route.lanes))):
+            lane = route.lanes[index]
+            if not network.is_connector[lane]:
+                continue
+            distance = route.lane_offsets[index] - progress
+            if distance <= 0:
+                return None, False
+            conflicts = network.conflicts[lane] | {lane}
+            busy = any(held in conflicts or (network.is_connector[car_lane] and car_lane in conflicts)
+                       for held, car_lane in zip(traffic.reserved.tolist(), traffic.lane.tolist(), strict=True))
+            return distance, busy and distance < speed * speed / 2 + 3
+        return None, False
+
+    def predict(self, obs: dict[str, np.ndarray], deterministic: bool = True) -> tuple[int, None]:
+        lateral, minus_delta_yaw, speed, vehicle_front = (float(v) for v in obs["state"])
+        steer_command = 0.5 * lateral - 1.5 * minus_delta_yaw  # positive steers right
+        steer = 2 if steer_command > 0.1 else (0 if steer_command < -0.1 else 1)  # of (-0.3, 0, 0.3)
+        distance, busy = self._intersection_ahead(speed)
+        target = APPROACH_SPEED if distance is not None and distance < APPROACH_DISTANCE else CRUISE_SPEED
+        if vehicle_front > 0.5 or busy or speed > target + 0.1:
+            accelerate = 0  # of (-1, 0, 1) m/s^2
+        else:
+            accelerate = 1 if speed > target - 0.2 else 2
+        return accelerate * self.n_steer + steer, None
 
 
 def run_agent(name: str, seed: int, steps: int, output: Path) -> dict[str, Any]:
     """Train (unless random) and evaluate one agent; its summary, plus its run folder."""
-    if name == "random":
+    if name in ("random", "rules"):
         env = gym.make(ENV_ID)
         env.action_space.seed(seed)
-        result = evaluate(RandomAgent(env.action_space), env, EVAL_EPISODES, seed=seed + EVAL_SEED_OFFSET)
+        agent = RandomAgent(env.action_space) if name == "random" else RulesDriver(env)
+        result = evaluate(agent, env, EVAL_EPISODES, seed=seed + EVAL_SEED_OFFSET)
         return {**result.summary(), "wall_time_s": None, "total_timesteps": 0, "run_dir": None}
     env_kwargs, hyperparams = AGENTS[name]
     summary = train(TrainSettings(env_id=ENV_ID, seed=seed, timesteps=steps, eval_episodes=EVAL_EPISODES,
@@ -81,13 +129,13 @@ def plot(curves: dict[str, list[dict[str, np.ndarray]]], path: Path, steps: int)
     import matplotlib.pyplot as plt
 
     figure, axes = plt.subplots(3, 1, figsize=(8, 9), sharex=True)
-    for (name, runs), colour in zip(curves.items(), plt.rcParams["axes.prop_cycle"].by_key()["color"]):
+    for (name, runs), colour in zip(curves.items(), plt.rcParams["axes.prop_cycle"].by_key()["color"], strict=False):
         for index, progress in enumerate(runs):
             window = max(1, min(50, len(progress["return"]) // 10))
-            for axis, key in zip(axes, ("return", "route_completion", "collision")):
+            for axis, key in zip(axes, ("return", "route_completion", "collision"), strict=True):
                 axis.plot(progress["timesteps"], rolling_mean(progress[key], window), color=colour,
                           label=name if index == 0 else None, linewidth=1.8)
-    for axis, label in zip(axes, ("episode return", "route completion", "collision rate")):
+    for axis, label in zip(axes, ("episode return", "route completion", "collision rate"), strict=True):
         axis.set_ylabel(label)
         axis.grid(alpha=0.3)
     axes[1].set_ylim(-0.02, 1.02)

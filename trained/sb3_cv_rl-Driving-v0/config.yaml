@@ -1,0 +1,40 @@
+env_id: sb3_cv_rl/Driving-v0
+algo: dqn
+timesteps: null
+seed: 0
+output: /tmp/drive/B1
+hyperparams:
+  learning_rate: 0.0001
+  buffer_size: 100000
+  learning_starts: 5000
+  batch_size: 64
+  gamma: 0.99
+  train_freq: 4
+  gradient_steps: 1
+  target_update_interval: 2000
+  exploration_fraction: 0.1
+  exploration_final_eps: 0.02
+  policy_kwargs:
+    features_extractor_class: MultiSensorExtractor
+    features_extractor_kwargs:
+      cnn: small
+    net_arch:
+    - 256
+env_kwargs: {}
+eval_episodes: 20
+n_envs: 1
+device: auto
+progress: false
+algo_requested: auto
+total_timesteps: 200000
+policy: MultiInputPolicy
+reward_scale: 0.01
+double_q: true
+eval_every: 10000
+eval_every_episodes: 10
+hyperparams_overrides:
+  double_q: true
+  learning_rate: 0.0001
+sb3_cv_rl_version: 0.1.0
+command: train.py --env sb3_cv_rl/Driving-v0 --output /tmp/drive/B1 --no-progress
+  --hyperparams double_q=true learning_rate=0.0001
