@@ -89,7 +89,7 @@ class RulesDriver:
 
     def predict(self, obs: dict[str, np.ndarray], deterministic: bool = True) -> tuple[int, None]:
         lateral, minus_delta_yaw, speed, vehicle_front = (float(v) for v in obs["state"])
-        steer_command = 0.5 * lateral - 1.5 * minus_delta_yaw  # positive steers right
+        steer_command = 1.5 * minus_delta_yaw - 0.5 * lateral  # positive steers right
         steer = 2 if steer_command > 0.1 else (0 if steer_command < -0.1 else 1)  # of (-0.3, 0, 0.3)
         distance, busy = self._intersection_ahead(speed)
         target = APPROACH_SPEED if distance is not None and distance < APPROACH_DISTANCE else CRUISE_SPEED

@@ -209,8 +209,9 @@ def run_evaluate(args: argparse.Namespace) -> int:
         summary["recorded"] = str(save_gif(result.frames, args.record, fps=args.fps))
     print(json.dumps(summary, indent=2))
     line = f"{env_id} {algo}: mean return {summary['mean_return']:.3f} ± {summary['std_return']:.3f}"
-    if "success_rate" in summary:
-        line += f", success {summary['success_rate']:.3f}"
+    for key, label in (("success_rate", "success"), ("route_completion", "route"), ("collision_rate", "collisions")):
+        if key in summary:
+            line += f", {label} {summary[key]:.3f}"
     print(line + f" over {result.episodes} episodes" + (f" | GIF: {summary['recorded']}" if args.record else ""))
     return 0
 

@@ -80,7 +80,8 @@ sb3_cv_rl/Driving-v0:
       cnn: small
     net_arch: [256]
 
-# 256-pixel sensors: about 790 KB a transition, so 5,000 transitions take about 3.9 GB.
+# 256-pixel sensors: about 393 KB a transition stored once (LeanDictReplayBuffer), so 5,000
+# transitions take about 2 GB.
 sb3_cv_rl/DrivingBook-v0:
   n_timesteps: 100000
   policy: MultiInputPolicy
