@@ -74,7 +74,8 @@ class MultiSensorExtractor(BaseFeaturesExtractor):
             features_extractor_kwargs=dict(cnn={"camera": "nature", "lidar": "small"})))
 
     :param observation_space: a ``spaces.Dict``.
-    :param cnn: the image branch, for all image keys or per key (a dict): ``"nature"`` (SB3's
+    :param cnn: the image branch, for all image keys or per key (a dict; image keys it does
+        not name get ``"nature"``): ``"nature"`` (SB3's
         NatureCNN layers), ``"book"`` (the book's branch, with ReLUs and adaptive pooling),
         ``"small"`` (cheap, for CPU training), or an ``nn.Module`` subclass whose constructor
         takes the number of input channels and maps (N, C, H, W) floats to (N, ...) features.
