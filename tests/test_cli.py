@@ -173,3 +173,14 @@ def test_train_dqn_on_the_driving_world_logs_route_and_collisions(run_cli, tmp_p
     model = DQN.load(run_dir / "model.zip", device="cpu")
     assert isinstance(model.policy.q_net.features_extractor, MultiSensorExtractor)
     assert model.replay_buffer_class is LeanDictReplayBuffer
+
+
+def test_the_shipped_driving_agent_loads_and_drives(run_cli):
+    result = run_cli("evaluate", str(REPO_ROOT / "trained" / "sb3_cv_rl-Driving-v0"), "--episodes", "1",
+                     "--no-progress")
+    assert result.returncode == 0, result.stderr
+    figures = json.loads("\n".join(result.stdout.strip().splitlines()[:-1]))
+    assert figures["model"].endswith("best_model.zip")
+    # the run's first evaluation episode: 87 % of the route (a random agent drives about 3 %)
+    assert figures["route_completion"] > 0.5
+    assert "route" in result.stdout.strip().splitlines()[-1]
