@@ -184,3 +184,10 @@ def test_the_shipped_driving_agent_loads_and_drives(run_cli):
     # the run's first evaluation episode: 87 % of the route (a random agent drives about 3 %)
     assert figures["route_completion"] > 0.5
     assert "route" in result.stdout.strip().splitlines()[-1]
+
+
+def test_python_dash_m_runs_the_command_line(tmp_path):
+    result = subprocess.run([sys.executable, "-m", "sb3_cv_rl", "list-envs"], capture_output=True, text=True,
+                            cwd=tmp_path, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert "sb3_cv_rl/Driving-v0" in result.stdout
