@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import inspect
+import os
 from pathlib import Path
 from typing import Any
 
@@ -174,9 +175,16 @@ def save_learner(algo: str, model: Any, run_dir: Path) -> Path:
     path = run_dir / MODEL_FILES[algo]
     if algo == "qlearning":
         return model.save(path)
-    from sb3_cv_rl.training.callbacks import save_sb3_model
-
     return save_sb3_model(model, path)
+
+
+def save_sb3_model(model: Any, path: Path) -> Path:
+    """``model.save(path)`` atomically: a temporary name in the same folder, then a rename.
+    (SB3 appends ".zip" to a name without it, so the temporary name keeps the suffix.)"""
+    temporary = path.parent / f".tmp-{os.getpid()}-{path.name}"
+    model.save(temporary)
+    os.replace(temporary, path)
+    return path
 
 
 def load_learner(path: Path, env: gym.Env | None = None, device: str = "auto") -> tuple[str, Any]:

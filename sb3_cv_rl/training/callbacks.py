@@ -1,52 +1,38 @@
-"""Callbacks of a training run."""
+"""Callbacks of a training run, each doing its work whenever it is called: the trainer wraps
+them in SB3's ``EveryNTimesteps`` to say how often."""
 
 from __future__ import annotations
 
 import math
-import os
 import sys
 from pathlib import Path
 from typing import Any
 
 from stable_baselines3.common.callbacks import BaseCallback
 
+from sb3_cv_rl.training.algorithms import save_sb3_model
 from sb3_cv_rl.training.episode_log import EpisodeLog
 from sb3_cv_rl.training.evaluation import evaluate
 
 
-def save_sb3_model(model: Any, path: Path) -> Path:
-    """``model.save(path)`` atomically: a temporary name in the same folder, then a rename.
-    (SB3 appends ".zip" to a name without it, so the temporary name keeps the suffix.)"""
-    temporary = path.parent / f".tmp-{os.getpid()}-{path.name}"
-    model.save(temporary)
-    os.replace(temporary, path)
-    return path
-
-
 class SaveProgress(BaseCallback):
-    """Writes the episode log to ``path`` (atomically) every ``every_steps`` env steps, so a
-    long run can be followed while it trains, and prints one line of the recent episodes'
-    figures to stderr.
+    """Writes the episode log to ``path`` (atomically), so a long run can be followed while it
+    trains, and prints one line of the recent episodes' figures to stderr.
 
     :param log: the run's episode log.
     :param path: where ``progress.csv`` goes (inside the run's partial folder).
-    :param every_steps: env steps between writes (over all envs).
     :param recent: episodes the printed line averages over.
     """
 
-    def __init__(self, log: EpisodeLog, path: str | Path, every_steps: int = 10_000, recent: int = 20) -> None:
+    def __init__(self, log: EpisodeLog, path: str | Path, recent: int = 20) -> None:
         super().__init__()
         self.log = log
         self.path = Path(path)
-        self.every_steps = every_steps
         self.recent = recent
-        self._next = every_steps
 
     def _on_step(self) -> bool:
-        if self.num_timesteps >= self._next:
-            self._next += self.every_steps
-            self.log.save(self.path)
-            print(self.status_line(), file=sys.stderr, flush=True)
+        self.log.save(self.path)
+        print(self.status_line(), file=sys.stderr, flush=True)
         return True
 
     def status_line(self) -> str:
@@ -64,37 +50,28 @@ class SaveProgress(BaseCallback):
 
 
 class KeepBestModel(BaseCallback):
-    """Every ``every_steps`` env steps, plays ``episodes`` deterministic episodes on ``env``
-    (always from the same seed, so every round plays the same episodes) and saves the model to
-    ``path`` (atomically) when its mean return is the best so far, as rl-zoo3's
-    ``best_model.zip``. ``history`` keeps each round's figures.
+    """Plays ``episodes`` deterministic episodes on ``env`` (always from the same seed, so every
+    round starts the same episodes) and saves the model to ``path`` (atomically) when its mean
+    return is the best so far, as rl-zoo3's ``best_model.zip``. ``history`` keeps each round's
+    figures.
 
     :param env: a single evaluation env, apart from the training envs.
     :param path: where the best model goes.
-    :param every_steps: env steps between evaluations (over all envs).
     :param episodes: episodes per evaluation.
     :param seed: seed of each evaluation's first episode.
     """
 
-    def __init__(self, env: Any, path: str | Path, every_steps: int, episodes: int, seed: int) -> None:
+    def __init__(self, env: Any, path: str | Path, episodes: int, seed: int) -> None:
         super().__init__()
         self.env = env
         self.path = Path(path)
-        self.every_steps = every_steps
         self.episodes = episodes
         self.seed = seed
         self.best_return = -math.inf
         self.best_step: int | None = None
         self.history: list[dict[str, Any]] = []
-        self._next = every_steps
 
     def _on_step(self) -> bool:
-        if self.num_timesteps >= self._next:
-            self._next += self.every_steps
-            self.evaluate_now()
-        return True
-
-    def evaluate_now(self) -> None:
         figures = evaluate(self.model, self.env, self.episodes, seed=self.seed).summary()
         figures["timesteps"] = self.num_timesteps
         self.history.append(figures)
@@ -107,3 +84,4 @@ class KeepBestModel(BaseCallback):
         print(f"evaluation at {self.num_timesteps} steps: mean return {figures['mean_return']:.1f}"
               + "".join(f", {e}" for e in extras) + (" (best so far, saved)" if better else ""),
               file=sys.stderr, flush=True)
+        return True

@@ -9,7 +9,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import cv2
-from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EveryNTimesteps
 
 import sb3_cv_rl
 from sb3_cv_rl.errors import UsageError
@@ -77,14 +77,13 @@ def dqn_callbacks(settings: TrainSettings, preset: Preset, folder: runs.RunFolde
     """What a DQN run does while it learns: rewrite ``progress.csv`` 50 times, and with the
     preset's ``eval_every`` evaluate periodically and keep the best model."""
     callbacks: list[BaseCallback] = [
-        SaveProgress(log, folder.file(runs.PROGRESS_FILE), every_steps=max(1_000, total_timesteps // 50))
+        EveryNTimesteps(max(1_000, total_timesteps // 50), SaveProgress(log, folder.file(runs.PROGRESS_FILE)))
     ]
     keep_best = None
     if preset.eval_every > 0:
         keep_best = KeepBestModel(make_env(settings.env_id, settings.env_kwargs), folder.file(algorithms.BEST_MODEL_FILE),
-                                  preset.eval_every, preset.eval_every_episodes,
-                                  seed=settings.seed + BEST_MODEL_SEED_OFFSET)
-        callbacks.append(keep_best)
+                                  preset.eval_every_episodes, seed=settings.seed + BEST_MODEL_SEED_OFFSET)
+        callbacks.append(EveryNTimesteps(preset.eval_every, keep_best))
     return CallbackList(callbacks), keep_best
 
 
