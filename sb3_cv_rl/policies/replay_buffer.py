@@ -108,17 +108,15 @@ class LeanDictReplayBuffer(ReplayBuffer):
         for env in np.flatnonzero(self.has_final[pos]):
             del self.final_observations[(pos, int(env))]
         self.has_final[pos] = False
+        next_rows = {}
         for key, store in self.observations.items():
             shape = (self.n_envs, *self.obs_shape[key])  # Discrete keys come as (n_envs,)
             store[pos] = np.asarray(obs[key]).reshape(shape)
-            store[following] = np.asarray(next_obs[key]).reshape(shape)
+            store[following] = next_rows[key] = np.asarray(next_obs[key]).reshape(shape)
         for env in np.flatnonzero(done):
             env = int(env)
             self.has_final[pos, env] = True
-            self.final_observations[(pos, env)] = {
-                key: np.array(next_obs[key]).reshape(self.n_envs, *self.obs_shape[key])[env]
-                for key in self.observations
-            }
+            self.final_observations[(pos, env)] = {key: rows[env].copy() for key, rows in next_rows.items()}
         self.actions[pos] = np.asarray(action).reshape((self.n_envs, self.action_dim))
         self.rewards[pos] = np.asarray(reward)
         self.dones[pos] = np.asarray(done)
