@@ -36,6 +36,11 @@ ENV_SPECS: dict[str, dict[str, Any]] = {
         entry_point="sb3_cv_rl.envs.driving.env:DrivingBookEnv",
         max_episode_steps=1000,
     ),
+    f"{NAMESPACE}/Pong-v0": dict(
+        # ALE/Pong-v5 (frame skip 4, sticky actions 0.25) through the book's preprocessing and
+        # a 4-frame stack: (4, 80, 80) uint8. preprocessing="nature" gives (4, 84, 84).
+        entry_point="sb3_cv_rl.envs.atari:PongEnv",
+    ),
 }
 
 

@@ -11,7 +11,7 @@ from gymnasium import spaces
 
 import sb3_cv_rl  # noqa: F401  (registers the package's envs)
 from sb3_cv_rl.errors import UsageError
-from sb3_cv_rl.training.episode_log import EpisodeLog, RecordEpisodes
+from sb3_cv_rl.training.episode_log import EpisodeLog, RecordEpisodes, RecordVecEpisodes
 
 
 def _register_optional_families() -> None:
@@ -43,13 +43,19 @@ def resolve_env_id(env_id: str) -> gym.envs.registration.EnvSpec:
         raise UsageError(f"unknown env id {env_id!r}; {hint}") from None
 
 
-def accepted_env_kwargs(spec: gym.envs.registration.EnvSpec) -> list[str] | None:
-    """Keyword arguments the env's constructor accepts, or None when it takes ``**kwargs``."""
+def entry_point_of(spec: gym.envs.registration.EnvSpec) -> Callable[..., gym.Env]:
+    """The class or function that a spec's entry point names."""
     entry_point = spec.entry_point
     if isinstance(entry_point, str):
         module_name, _, attribute = entry_point.partition(":")
         entry_point = getattr(__import__(module_name, fromlist=[attribute]), attribute)
-    parameters = inspect.signature(entry_point).parameters
+    assert entry_point is not None, f"{spec.id} has no entry point"
+    return entry_point
+
+
+def accepted_env_kwargs(spec: gym.envs.registration.EnvSpec) -> list[str] | None:
+    """Keyword arguments the env's constructor accepts, or None when it takes ``**kwargs``."""
+    parameters = inspect.signature(entry_point_of(spec)).parameters
     if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters.values()):
         return None
     return [name for name in parameters if name not in ("self", "render_mode")]
@@ -94,13 +100,26 @@ def make_vec_env(
     episode_log: EpisodeLog | None = None,
     reward_scale: float = 1.0,
 ):
-    """An SB3 ``DummyVecEnv`` of ``n_envs`` copies, each recording its episodes to ``episode_log``.
+    """An SB3 ``VecEnv`` of ``n_envs`` copies, each recording its episodes to ``episode_log``.
+
+    An env class with a native vector version (``native_vec_env``, e.g.
+    :class:`~sb3_cv_rl.envs.atari.PongEnv` with ``preprocessing="nature"``) runs that;
+    every other env runs in SB3's ``DummyVecEnv``.
 
     :param reward_scale: the learner sees ``reward * reward_scale``; the episode log keeps the
         env's own rewards.
     """
     from stable_baselines3.common.monitor import Monitor
-    from stable_baselines3.common.vec_env import DummyVecEnv
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
+
+    env_kwargs = dict(env_kwargs or {})
+    native = native_vec_env(env_id, env_kwargs, n_envs, seed)
+    if native is not None:
+        if reward_scale != 1.0:
+            native.close()
+            raise UsageError(f"reward_scale applies to Python envs only; {env_id} with {env_kwargs} runs a "
+                             "native vector env: leave reward_scale at 1")
+        return VecMonitor(RecordVecEpisodes(native, episode_log) if episode_log is not None else native)
 
     def factory(rank: int) -> Callable[[], gym.Env]:
         def build() -> gym.Env:
@@ -117,6 +136,14 @@ def make_vec_env(
         return build
 
     return DummyVecEnv([factory(rank) for rank in range(n_envs)])
+
+
+def native_vec_env(env_id: str, env_kwargs: dict[str, Any], n_envs: int, seed: int):
+    """The env class's own vector env (its ``native_vec_env(n_envs, seed, **env_kwargs)``, an SB3
+    ``VecEnv``, or None where it has none for these kwargs); None for classes without one."""
+    check_env_kwargs(env_id, env_kwargs)
+    build = getattr(entry_point_of(resolve_env_id(env_id)), "native_vec_env", None)
+    return None if build is None else build(n_envs, seed, **env_kwargs)
 
 
 def space_kind(space: spaces.Space) -> str:

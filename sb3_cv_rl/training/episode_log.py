@@ -10,6 +10,8 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from sb3_cv_rl.atomic_write import write_text_atomic
 
@@ -89,3 +91,29 @@ class RecordEpisodes(gym.Wrapper):
         if terminated or truncated:
             self.log.add(self._return, self._length, info)
         return obs, reward, terminated, truncated, info
+
+
+class RecordVecEpisodes(VecEnvWrapper):
+    """:class:`RecordEpisodes` for a ``VecEnv`` whose envs can't be wrapped one by one (ale-py's
+    native vector env): adds each finished episode of every env to an :class:`EpisodeLog`."""
+
+    def __init__(self, venv: VecEnv, log: EpisodeLog) -> None:
+        super().__init__(venv)
+        self.log = log
+        self._returns = np.zeros(self.num_envs)
+        self._lengths = np.zeros(self.num_envs, dtype=np.int64)
+
+    def reset(self) -> Any:
+        self._returns[:] = 0.0
+        self._lengths[:] = 0
+        return self.venv.reset()
+
+    def step_wait(self) -> Any:
+        observations, rewards, dones, infos = self.venv.step_wait()
+        self._returns += rewards
+        self._lengths += 1
+        self.log.timesteps += self.num_envs
+        for env in np.flatnonzero(dones):
+            self.log.add(self._returns[env], int(self._lengths[env]), infos[env])
+            self._returns[env], self._lengths[env] = 0.0, 0
+        return observations, rewards, dones, infos

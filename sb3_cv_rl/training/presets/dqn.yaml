@@ -88,3 +88,31 @@ sb3_cv_rl/DrivingBook-v0:
   buffer_size: 5000
   learning_starts: 1000
   exploration_fraction: 0.2
+
+# Pong from the book's 80x80 frames, 4 stacked (sb3_cv_rl/Pong-v0). rl-zoo3's Atari settings
+# (train every 4, Huber loss, target network every 1,000 steps: the book's "fixed targets",
+# epsilon falling linearly to 0.01) with a sample budget cut for a CPU: learning starts at
+# 10,000 steps instead of 100,000, epsilon reaches 0.01 after 100,000 of 500,000 steps, and the buffer
+# holds 100,000 transitions stored once (optimize_memory_usage: 25.6 KB each, 2.6 GB).
+# SB3 cannot bootstrap after time-limit ends with optimize_memory_usage; a Pong game ends
+# at 21 points long before ALE's 108,000-frame limit.
+sb3_cv_rl/Pong-v0:
+  n_timesteps: 500000
+  eval_episodes: 20
+  policy: CnnPolicy
+  double_q: true
+  eval_every: 50000
+  eval_every_episodes: 5
+  learning_rate: 0.0001
+  buffer_size: 100000
+  learning_starts: 10000
+  batch_size: 32
+  gamma: 0.99
+  train_freq: 4
+  gradient_steps: 1
+  target_update_interval: 1000
+  exploration_fraction: 0.2
+  exploration_final_eps: 0.01
+  optimize_memory_usage: true
+  replay_buffer_kwargs:
+    handle_timeout_termination: false

@@ -1,0 +1,168 @@
+"""Pong's speed beside SB3's Atari pipeline and rl-zoo3's DQN settings, in one process.
+
+Three tables, each figure the median of ``--repeats`` runs taken round-robin:
+
+1. env steps/s of ``sb3_cv_rl/Pong-v0`` with one env (book and nature preprocessing);
+2. steps/s (summed over envs) of ``make_atari_vec_env(preprocessing="nature")``, which runs
+   ale-py's C++ vector env, beside SB3's ``make_atari_env`` + ``VecFrameStack(4)`` (Python
+   wrappers in a ``DummyVecEnv``) at the same env counts: the same pipeline (30 no-op starts,
+   frame skip 4 with max-pooling, 84×84 grayscale, sticky actions 0.25);
+3. DQN training steps/s (acting, storing and one gradient step every 4 env steps) of our
+   preset (80×80 book frames, Double-DQN targets, the buffer stored once) beside rl-zoo3's
+   Atari DQN settings (84×84 AtariWrapper frames, ``VecFrameStack(4)``, plain DQN). Both start
+   learning after 1,000 steps here, so that the timing covers learning.
+
+    python benchmarks/atari_speed.py             # about 4 minutes on one core
+    python benchmarks/atari_speed.py --quick     # a rough look
+    python benchmarks/atari_speed.py --cpu -1    # all cores (the native env uses them)
+"""
+
+from __future__ import annotations
+
+import os
+import statistics
+import time
+import warnings
+from typing import Callable
+
+import gymnasium as gym
+import numpy as np
+
+import sb3_cv_rl  # noqa: F401  (registers sb3_cv_rl/Pong-v0)
+from timing import Parser, core, pin_to, positive_int, time_random_steps
+
+parser = Parser(description=__doc__.split("\n\n")[0])
+parser.add_argument("--steps", type=positive_int, default=4000, help="env steps per run of the env tables")
+parser.add_argument("--train-steps", type=positive_int, default=2000, help="env steps of DQN learning per run")
+parser.add_argument("--envs", type=positive_int, nargs="+", default=[1, 4, 8], help="env counts of table 2")
+parser.add_argument("--repeats", type=positive_int, default=3, help="runs per case; the median is reported")
+parser.add_argument("--quick", action="store_true", help="fewer steps and one run")
+parser.add_argument("--cpu", type=core, default=0, help="pin the process to this CPU core (-1: no pinning)")
+args = parser.parse_args()
+if args.quick:
+    args.steps, args.train_steps, args.repeats = 1500, 800, 1
+pin_to(args.cpu)
+warnings.filterwarnings("ignore")
+import torch  # noqa: E402
+
+torch.set_num_threads(len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1)
+
+
+def medians(cases: dict[str, Callable[[int], float]]) -> dict[str, float]:
+    """Each case's median over ``--repeats`` runs, round-robin (run ``r`` gets seed ``r``)."""
+    results: dict[str, list[float]] = {name: [] for name in cases}
+    for repeat in range(args.repeats):
+        for name, run in cases.items():
+            results[name].append(run(repeat))
+    return {name: statistics.median(values) for name, values in results.items()}
+
+
+def single_env(preprocessing: str) -> Callable[[int], float]:
+    def run(seed: int) -> float:
+        env = gym.make("sb3_cv_rl/Pong-v0", preprocessing=preprocessing)
+        elapsed = time_random_steps(env, args.steps, seed)
+        env.close()
+        return args.steps / elapsed
+
+    return run
+
+
+def sb3_atari_vec_env(n_envs: int, seed: int):
+    from stable_baselines3.common.env_util import make_atari_env
+    from stable_baselines3.common.vec_env import VecFrameStack
+
+    # SB3's AtariWrapper: no-op starts, frame skip 4 with max-pooling, 84x84 grayscale; no
+    # reward clipping, life-loss ends or FIRE resets, so that it is the same pipeline as ours
+    venv = make_atari_env("ALE/Pong-v5", n_envs=n_envs, seed=seed,
+                          env_kwargs={"frameskip": 1, "repeat_action_probability": 0.25},
+                          wrapper_kwargs={"clip_reward": False, "terminal_on_life_loss": False})
+    return VecFrameStack(venv, 4)
+
+
+def vec_steps(build: Callable[[int, int], object], n_envs: int) -> Callable[[int], float]:
+    def run(seed: int) -> float:
+        venv = build(n_envs, seed)
+        venv.reset()  # type: ignore[attr-defined]
+        rng = np.random.default_rng(seed)
+        rounds = max(args.steps // n_envs, 1)
+        actions = rng.integers(0, 6, size=(rounds, n_envs))
+        start = time.perf_counter()
+        for row in actions:
+            venv.step(row)  # type: ignore[attr-defined]
+        elapsed = time.perf_counter() - start
+        venv.close()  # type: ignore[attr-defined]
+        return rounds * n_envs / elapsed
+
+    return run
+
+
+def native(n_envs: int, seed: int):
+    from sb3_cv_rl.envs.atari import make_atari_vec_env
+
+    return make_atari_vec_env("ALE/Pong-v5", n_envs=n_envs, seed=seed, preprocessing="nature")
+
+
+def dqn_training(which: str) -> Callable[[int], float]:
+    """Env steps/s of ``learn`` once learning has started, with our preset or rl-zoo3's."""
+
+    def run(seed: int) -> float:
+        from stable_baselines3 import DQN
+
+        from sb3_cv_rl.policies import DoubleDQN
+        from sb3_cv_rl.training import algorithms
+        from sb3_cv_rl.training.presets import resolve_preset
+
+        if which == "ours":
+            env = gym.make("sb3_cv_rl/Pong-v0")
+            preset = resolve_preset("dqn", "sb3_cv_rl/Pong-v0", {}, algorithms.learner_keys("dqn"))
+            kwargs = algorithms.dqn_kwargs(preset.learner_kwargs, env.observation_space)
+            kwargs.update(learning_starts=1000, buffer_size=10_000)
+            model = (DoubleDQN if preset.double_q else DQN)("CnnPolicy", env, seed=seed, device="cpu", **kwargs)
+        else:
+            # rl-zoo3's hyperparams/dqn.yml, atari: buffer 10k, lr 1e-4, batch 32, train every
+            # 4, target every 1,000, exploration 0.1 to 0.01, no optimize_memory_usage
+            env = sb3_atari_vec_env(1, seed)
+            model = DQN("CnnPolicy", env, buffer_size=10_000, learning_rate=1e-4, batch_size=32,
+                        learning_starts=1000, target_update_interval=1000, train_freq=4, gradient_steps=1,
+                        exploration_fraction=0.1, exploration_final_eps=0.01, optimize_memory_usage=False,
+                        seed=seed, device="cpu")
+        model.learn(1000)  # fill to learning_starts
+        start = time.perf_counter()
+        model.learn(args.train_steps, reset_num_timesteps=False)
+        elapsed = time.perf_counter() - start
+        model.env.close()
+        return args.train_steps / elapsed
+
+    return run
+
+
+def table(title: str, header: tuple[str, ...], rows: list[tuple[str, ...]]) -> None:
+    print(f"\n{title}")
+    widths = [max(len(str(cell)) for cell in column) for column in zip(header, *rows)]
+    for row in (header, tuple("-" * width for width in widths), *rows):
+        print("  ".join(str(cell).ljust(width) for cell, width in zip(row, widths)))
+
+
+cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+print(f"{args.repeats} run(s) per case, medians; {cores} core(s); torch {torch.__version__}, "
+      f"{torch.get_num_threads()} thread(s)")
+
+single = medians({preprocessing: single_env(preprocessing) for preprocessing in ("book", "nature")})
+table("1. sb3_cv_rl/Pong-v0, one env, random actions", ("preprocessing", "steps/s"),
+      [(name, f"{value:,.0f}") for name, value in single.items()])
+
+cases: dict[str, Callable[[int], float]] = {}
+for n_envs in args.envs:
+    cases[f"native {n_envs}"] = vec_steps(native, n_envs)
+    cases[f"sb3 {n_envs}"] = vec_steps(sb3_atari_vec_env, n_envs)
+vec = medians(cases)
+table("2. nature pipeline as an SB3 VecEnv, steps/s over all envs", ("envs", "make_atari_vec_env (native)",
+      "SB3 make_atari_env + VecFrameStack", "ratio"),
+      [(str(n), f"{vec[f'native {n}']:,.0f}", f"{vec[f'sb3 {n}']:,.0f}", f"{vec[f'native {n}'] / vec[f'sb3 {n}']:.2f}x")
+       for n in args.envs])
+
+training = medians({"ours": dqn_training("ours"), "zoo": dqn_training("zoo")})
+table("3. DQN learning, env steps/s (one gradient step of batch 32 every 4 steps)",
+      ("settings", "steps/s", "ratio to rl-zoo3"),
+      [("our Pong-v0 preset (80x80, Double DQN)", f"{training['ours']:.1f}", f"{training['ours'] / training['zoo']:.2f}x"),
+       ("rl-zoo3 Atari DQN (84x84 AtariWrapper)", f"{training['zoo']:.1f}", "1.00x")])
