@@ -191,3 +191,37 @@ def test_python_dash_m_runs_the_command_line(tmp_path):
                             cwd=tmp_path, timeout=120)
     assert result.returncode == 0, result.stderr
     assert "sb3_cv_rl/Driving-v0" in result.stdout
+
+
+def test_train_pong_then_evaluate_and_record(run_cli, tmp_path):
+    result = run_cli("--env", "sb3_cv_rl/Pong-v0", "--timesteps", "300", "--output", "out", "--no-progress",
+                     "--eval-episodes", "1", "--hyperparams", "learning_starts=100", "buffer_size=1000",
+                     "eval_every=0", script="train.py")
+    assert result.returncode == 0, result.stderr
+    # uint8 frames stored once: 1,000 x 4 x 80 x 80 bytes
+    assert "replay buffer: ReplayBuffer, 1,000 transitions, 0.03 GB" in result.stderr
+    run_dir = only_run_dir(tmp_path / "out")
+    config = yaml.safe_load((run_dir / "config.yaml").read_text())
+    assert config["policy"] == "CnnPolicy" and config["hyperparams"]["target_update_interval"] == 1000
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["total_timesteps"] == 300 and -21 <= summary["mean_return"] <= 21
+    assert (run_dir / "learning_curve.png").is_file()
+    result = run_cli("evaluate", str(run_dir), "--episodes", "1", "--record", "pong.gif", "--no-progress")
+    assert result.returncode == 0, result.stderr
+    from PIL import Image
+
+    with Image.open(tmp_path / "pong.gif") as image:
+        assert image.size == (160, 210)  # ALE's full frame
+        assert image.n_frames > 100
+
+
+def test_train_pong_on_the_native_vector_env(run_cli, tmp_path):
+    result = run_cli("--env", "sb3_cv_rl/Pong-v0", "--env-kwargs", "preprocessing=nature", "--n-envs", "2",
+                     "--timesteps", "2000", "--output", "out", "--no-progress", "--eval-episodes", "0",
+                     "--hyperparams", "learning_starts=500", "buffer_size=1000", "eval_every=0", script="train.py")
+    assert result.returncode == 0, result.stderr
+    run_dir = only_run_dir(tmp_path / "out")
+    rows = (run_dir / "progress.csv").read_text().splitlines()[1:]
+    # two envs of random-ish play: each loses a game in about 800 steps
+    assert len(rows) >= 2 and all(-21 <= float(row.split(",")[2]) <= -15 for row in rows)
+    assert json.loads((run_dir / "summary.json").read_text())["total_timesteps"] == 2000
