@@ -93,3 +93,24 @@ def test_the_learner_sees_scaled_rewards_and_the_log_the_envs_own():
         total += float(reward[0])
     assert log.rows[0]["return"] == log.rows[0]["length"]  # CartPole's +1 a step
     assert total == 0.25 * log.rows[0]["length"]
+
+
+def test_sb3_saves_are_deflated_atomic_and_load_with_plain_dqn_load(tmp_path):
+    import zipfile
+
+    import torch
+    from stable_baselines3 import DQN
+
+    from sb3_cv_rl.training.algorithms import save_sb3_model
+
+    model = DQN("MlpPolicy", "CartPole-v1", learning_starts=10, seed=0)
+    model.learn(50)
+    path = save_sb3_model(model, tmp_path / "model.zip")
+    assert [p.name for p in tmp_path.iterdir()] == ["model.zip"]  # no temporary left behind
+    with zipfile.ZipFile(path) as archive:
+        weights = archive.getinfo("policy.pth")
+        assert weights.compress_type == zipfile.ZIP_DEFLATED and weights.compress_size < weights.file_size
+    loaded = DQN.load(path, device="cpu")
+    for name, value in model.policy.state_dict().items():
+        assert torch.equal(value, loaded.policy.state_dict()[name])
+    assert loaded.policy.optimizer.state_dict()["state"].keys() == model.policy.optimizer.state_dict()["state"].keys()

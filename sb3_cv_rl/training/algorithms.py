@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import inspect
 import os
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -179,11 +180,22 @@ def save_learner(algo: str, model: Any, run_dir: Path) -> Path:
 
 
 def save_sb3_model(model: Any, path: Path) -> Path:
-    """``model.save(path)`` atomically: a temporary name in the same folder, then a rename.
-    (SB3 appends ".zip" to a name without it, so the temporary name keeps the suffix.)"""
-    temporary = path.parent / f".tmp-{os.getpid()}-{path.name}"
-    model.save(temporary)
-    os.replace(temporary, path)
+    """``model.save(path)`` atomically (a temporary name in the same folder, then a rename),
+    deflate-compressed: SB3 stores its zip's members uncompressed, and a Pong DQN's weights
+    and Adam moments (20.4 MB) deflate to about 15.6 MB. Plain ``DQN.load`` reads it."""
+    # SB3 appends ".zip" to a name without it, so the temporary names keep the suffix
+    stored = path.parent / f".tmp-{os.getpid()}-stored-{path.name}"
+    deflated = path.parent / f".tmp-{os.getpid()}-{path.name}"
+    try:
+        model.save(stored)
+        with zipfile.ZipFile(stored) as source, \
+                zipfile.ZipFile(deflated, "w", zipfile.ZIP_DEFLATED, compresslevel=6) as target:
+            for member in source.infolist():
+                target.writestr(member.filename, source.read(member))
+        os.replace(deflated, path)
+    finally:
+        for temporary in (stored, deflated):
+            temporary.unlink(missing_ok=True)
     return path
 
 
