@@ -11,4 +11,15 @@ __version__ = "0.1.0"
 
 register_envs()
 
-__all__ = ["__version__", "register_envs"]
+
+def load_model(path, env=None, trust_pickle: bool = False, device: str = "auto"):
+    """Load a model trained by this package without unpickling anything (see
+    :func:`sb3_cv_rl.training.loading.load_model`): a run folder or its ``model.zip`` /
+    ``best_model.zip`` / ``qtable.npz``. ``trust_pickle=True`` falls back to SB3's own load,
+    which can run code from the file."""
+    from sb3_cv_rl.training.loading import load_model as load
+
+    return load(path, env=env, trust_pickle=trust_pickle, device=device)
+
+
+__all__ = ["__version__", "load_model", "register_envs"]

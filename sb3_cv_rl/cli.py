@@ -99,6 +99,9 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--env", default=None, metavar="ID",
                           help="env id, needed only for a model file without its run folder's config.yaml")
     evaluate.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"], help="torch device")
+    evaluate.add_argument("--trust-pickle", action="store_true",
+                          help="load the zip with SB3's own load, which unpickles its metadata and so can run "
+                               "code: only for files you trust (needed for zips without a run folder)")
     evaluate.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     record = commands.add_parser("record", help="write a GIF of random-action episodes of an env")
@@ -144,21 +147,6 @@ def run_train(args: argparse.Namespace) -> int:
     return 0
 
 
-def _locate_run(target: Path) -> tuple[Path | None, Path]:
-    """(run folder or None, model file) for a run folder or a model file path."""
-    from sb3_cv_rl.training.algorithms import BEST_MODEL_FILE, MODEL_FILES
-
-    if target.is_dir():
-        for name in (BEST_MODEL_FILE, *MODEL_FILES.values()):  # the best model where the run kept one
-            if (target / name).is_file():
-                return target, target / name
-        raise UsageError(f"{target} holds no model.zip or qtable.npz; is it a run folder made by train.py?")
-    if not target.exists():
-        raise UsageError(f"{target} does not exist; pass a run folder made by train.py or its model file")
-    run_dir = target.parent if (target.parent / "config.yaml").is_file() else None
-    return run_dir, target
-
-
 def _check_gif_name(path: str, flag: str) -> None:
     if Path(path).suffix.lower() != ".gif":
         raise UsageError(f"{flag} writes a GIF; give a file name ending in .gif, got {path!r}")
@@ -175,21 +163,13 @@ def _make_env_for(env_id: str, env_kwargs: dict, record: bool):
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    import yaml
-
-    from sb3_cv_rl.training import runs
-    from sb3_cv_rl.training.algorithms import load_learner
     from sb3_cv_rl.training.evaluation import evaluate
+    from sb3_cv_rl.training.loading import load_learner, locate_model, read_run_config
     from sb3_cv_rl.training.trainer import EVAL_SEED_OFFSET
     from sb3_cv_rl.training.video import save_gif
 
-    run_dir, model_path = _locate_run(Path(args.model))
-    config: dict = {}
-    if run_dir is not None:
-        try:
-            config = runs.read_config(run_dir) or {}
-        except (OSError, yaml.YAMLError) as error:
-            raise UsageError(f"cannot read {run_dir / runs.CONFIG_FILE}: {error}") from None
+    run_dir, model_path = locate_model(Path(args.model))
+    config = read_run_config(run_dir)
     env_id = args.env or config.get("env_id")
     if not env_id:
         raise UsageError(f"{model_path} has no config.yaml beside it; pass --env ID to say which env it plays")
@@ -200,7 +180,8 @@ def run_evaluate(args: argparse.Namespace) -> int:
         _check_gif_name(args.record, "--record")
 
     env = _make_env_for(env_id, env_kwargs, record=bool(args.record))
-    algo, model = load_learner(model_path, env=env if model_path.suffix == ".npz" else None, device=args.device)
+    algo, model = load_learner(model_path, env=env, trust_pickle=args.trust_pickle, device=args.device,
+                               env_id=env_id)
     result = evaluate(model, env, episodes, seed=seed, record_episodes=1 if args.record else 0,
                       progress_bar=not args.no_progress and episodes >= 50)
     env.close()

@@ -279,7 +279,8 @@ class QLearner:
 
     @classmethod
     def load(cls, path: str | os.PathLike, env: gym.Env | str | None = None) -> "QLearner":
-        """Load a learner saved by :meth:`save`.
+        """Load a learner saved by :meth:`save`. The file is read with ``allow_pickle=False``:
+        a Q-table file holds arrays and JSON only, so loading one cannot run code.
 
         :param path: the ``.npz`` file.
         :param env: optionally, an env to attach (its spaces must match the table).

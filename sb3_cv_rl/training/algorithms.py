@@ -197,18 +197,3 @@ def save_sb3_model(model: Any, path: Path) -> Path:
         for temporary in (stored, deflated):
             temporary.unlink(missing_ok=True)
     return path
-
-
-def load_learner(path: Path, env: gym.Env | None = None, device: str = "auto") -> tuple[str, Any]:
-    """Load a ``qtable.npz`` or an SB3 ``model.zip``; a bad file is a :class:`UsageError`."""
-    if not path.is_file():
-        raise UsageError(f"model file {path} does not exist; pass a run folder made by train.py or its model file")
-    try:
-        if path.suffix == ".npz":
-            return "qlearning", QLearner.load(path, env=env)
-        from stable_baselines3 import DQN
-
-        return "dqn", DQN.load(path, env=None, device=device)
-    except Exception as error:  # a corrupt or foreign file fails in many ways inside zipfile/torch
-        raise UsageError(f"cannot load {path}: {type(error).__name__}: {str(error).splitlines()[0] if str(error) else ''}; "
-                         "is it a model written by train.py?") from None

@@ -18,6 +18,7 @@ from sb3_cv_rl.training.env_factory import make_env, make_vec_env, resolve_env_i
 from sb3_cv_rl.training.callbacks import KeepBestModel, SaveProgress
 from sb3_cv_rl.training.episode_log import EpisodeLog, RecordEpisodes
 from sb3_cv_rl.training.evaluation import evaluate, grid_map
+from sb3_cv_rl.training.loading import load_model
 from sb3_cv_rl.training.presets import Preset, resolve_preset
 
 #: Evaluation episodes are seeded apart from training's, so they are fresh episodes.
@@ -223,7 +224,7 @@ def train(settings: TrainSettings) -> dict[str, Any]:
                 # the final evaluation plays the best model, on episodes it was not chosen on
                 summary["evaluated_model"] = algorithms.BEST_MODEL_FILE
                 summary["best_model_step"] = keep_best.best_step
-                evaluated = algorithms.load_learner(folder.file(algorithms.BEST_MODEL_FILE), device=settings.device)[1]
+                evaluated = load_model(folder.file(algorithms.BEST_MODEL_FILE), device=settings.device)
         evaluation = None if interrupted else final_evaluation(evaluated, settings, eval_episodes, summary)
         if evaluation is None:
             summary.update({"eval_episodes": 0, "mean_return": None, "std_return": None})
