@@ -1,6 +1,7 @@
 # The two commands of the README:
 #   make demo   set everything up, train a Q-learner on FrozenLake and a DQN on CartPole
 #   make test   set everything up, run the test suite
+#   make lint   ruff (style, imports, likely bugs) and mypy (types) over the code
 # Set-up makes .venv and installs torch 2.13.0 (CPU build) *before* the package, so no
 # dependency ever pulls a CUDA build of torch.
 
@@ -10,7 +11,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 PYTEST_WORKERS ?= 2
 
-.PHONY: setup demo test benchmarks clean
+.PHONY: setup demo test lint benchmarks clean
 
 setup: $(STAMP)
 
@@ -28,6 +29,10 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) -q
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/mypy
 
 benchmarks: $(STAMP)
 	$(BIN)/python benchmarks/tabular.py

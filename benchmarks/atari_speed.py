@@ -23,13 +23,13 @@ import os
 import statistics
 import time
 import warnings
-from typing import Callable
+from collections.abc import Callable
 
 import gymnasium as gym
 import numpy as np
+from timing import Parser, core, pin_to, positive_int, time_random_steps
 
 import sb3_cv_rl  # noqa: F401  (registers sb3_cv_rl/Pong-v0)
-from timing import Parser, core, pin_to, positive_int, time_random_steps
 
 parser = Parser(description=__doc__.split("\n\n")[0])
 parser.add_argument("--steps", type=positive_int, default=4000, help="env steps per run of the env tables")
@@ -164,5 +164,6 @@ table("2. nature pipeline as an SB3 VecEnv, steps/s over all envs", ("envs", "ma
 training = medians({"ours": dqn_training("ours"), "zoo": dqn_training("zoo")})
 table("3. DQN learning, env steps/s (one gradient step of batch 32 every 4 steps)",
       ("settings", "steps/s", "ratio to rl-zoo3"),
-      [("our Pong-v0 preset (80x80, Double DQN)", f"{training['ours']:.1f}", f"{training['ours'] / training['zoo']:.2f}x"),
+      [("our Pong-v0 preset (80x80, Double DQN)", f"{training['ours']:.1f}",
+        f"{training['ours'] / training['zoo']:.2f}x"),
        ("rl-zoo3 Atari DQN (84x84 AtariWrapper)", f"{training['zoo']:.1f}", "1.00x")])

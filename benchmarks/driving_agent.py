@@ -34,12 +34,12 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from timing import Parser
 
 from sb3_cv_rl.cli import _timesteps
 from sb3_cv_rl.training.evaluation import RandomAgent, evaluate
 from sb3_cv_rl.training.plots import rolling_mean
 from sb3_cv_rl.training.trainer import EVAL_SEED_OFFSET, TrainSettings, train
-from timing import Parser
 
 ENV_ID = "sb3_cv_rl/Driving-v0"
 EVAL_EPISODES = 20

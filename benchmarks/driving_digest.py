@@ -41,7 +41,7 @@ def child() -> None:
         env = gym.make(env_id, **kwargs)
         digest = hashlib.sha256()
 
-        def add(observation: dict) -> None:
+        def add(observation: dict, digest=digest) -> None:
             for key in sorted(observation):
                 digest.update(observation[key].tobytes())
 

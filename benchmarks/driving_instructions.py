@@ -23,6 +23,7 @@ from pathlib import Path
 
 from timing import Parser, positive_int
 from versions import ROOT, checked_out, run_against
+
 SEEDS = (0, 1, 2)
 
 

@@ -22,9 +22,9 @@ import warnings
 import cv2
 import gymnasium as gym
 import numpy as np
+from timing import Parser, core, pin_to, positive_int, time_random_steps
 
 import sb3_cv_rl  # noqa: F401  (registers the envs)
-from timing import Parser, core, pin_to, positive_int, time_random_steps
 
 parser = Parser(description=__doc__.split("\n\n")[0])
 parser.add_argument("--steps", type=positive_int, default=3000, help="steps per run of our envs")

@@ -8,8 +8,8 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 from sb3_cv_rl.errors import UsageError
 
@@ -50,7 +50,8 @@ def _timesteps(text: str) -> int:
     try:
         value = float(number) * scale
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number of steps such as 50000 or 50k, got {text!r}") from None
+        raise argparse.ArgumentTypeError(
+            f"expected a positive number of steps such as 50000 or 50k, got {text!r}") from None
     if value < 1 or value != int(value):
         raise argparse.ArgumentTypeError(f"expected a positive whole number of steps, got {text!r}")
     return int(value)

@@ -54,7 +54,10 @@ class SmallDictEnv(gym.Env):
         return self._observation(), {}
 
     def step(self, action: Any):
-        choice = int(np.asarray(action).reshape(-1)[0] > 0) if isinstance(self.action_space, spaces.Box) else int(action)
+        if isinstance(self.action_space, spaces.Box):
+            choice = int(np.asarray(action).reshape(-1)[0] > 0)
+        else:
+            choice = int(action)
         reward = 1.0 if choice == self._side else 0.0
         self._steps += 1
         self._side = int(self.np_random.integers(2))

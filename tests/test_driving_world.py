@@ -10,8 +10,7 @@ import pytest
 from sb3_cv_rl.envs.driving import DrivingEnv
 from sb3_cv_rl.envs.driving.road import grid_town, loop_town, random_town, wrap_angle
 from sb3_cv_rl.envs.driving.route import Route, heading_error
-from sb3_cv_rl.envs.driving.world import (CAR_LENGTH, CAR_WIDTH, box_corners, cast_rays,
-                                          point_segment_distance)
+from sb3_cv_rl.envs.driving.world import CAR_LENGTH, CAR_WIDTH, box_corners, cast_rays, point_segment_distance
 
 
 def place_traffic_car(env: DrivingEnv, index: int, lane: int, s: float) -> None:

@@ -71,7 +71,8 @@ def test_channel_last_and_channel_first_images_give_the_same_features():
 
 
 def test_per_key_cnns_widths_and_keys():
-    extractor = MultiSensorExtractor(MIXED, cnn={"last": "small", "first": "book"}, keys=["last", "first", "stacked", "mode"],
+    extractor = MultiSensorExtractor(MIXED, cnn={"last": "small", "first": "book"},
+                                     keys=["last", "first", "stacked", "mode"],
                                      cnn_output_dim={"stacked": 32}, mlp_output_dim=8)
     assert set(extractor.branches) == {"last", "first", "stacked", "mode"}
     assert extractor.branch_dims == {"last": 128, "first": 512, "stacked": 32, "mode": 8}
@@ -104,7 +105,8 @@ def test_errors_say_what_was_given_and_what_to_do():
     with pytest.raises(ValueError, match="needs a spaces.Dict.*CnnPolicy"):
         MultiSensorExtractor(spaces.Box(0, 255, (64, 64, 3), np.uint8))
     weird = spaces.Dict({"image": MIXED["last"], "depth": spaces.Box(0.0, 1.0, (8, 8, 8), np.float32)})
-    with pytest.raises(ValueError, match=r"key 'depth'.*neither an image nor a vector.*keys=\['image'\].*normalized_image"):
+    expected = r"key 'depth'.*neither an image nor a vector.*keys=\['image'\].*normalized_image"
+    with pytest.raises(ValueError, match=expected):
         MultiSensorExtractor(weird)
     assert MultiSensorExtractor(weird, keys=["image"]).features_dim == 256
     tiny = spaces.Dict({"camera": spaces.Box(0, 255, (24, 24, 3), np.uint8)})

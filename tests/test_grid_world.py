@@ -60,8 +60,8 @@ def test_holes_terminate_with_hole_reward_and_steps_cost():
 def test_transition_model_matches_step_and_sums_to_one():
     env = make(layout=["SFF", "FHF", "FFG"], slip_probability=0.3)
     model = env.unwrapped.P
-    for state, actions in model.items():
-        for action, outcomes in actions.items():
+    for actions in model.values():
+        for outcomes in actions.values():
             assert sum(p for p, *_ in outcomes) == pytest.approx(1.0)
     # slipping: empirical next-state frequencies match P from the centre-left cell (state 3)
     counts = np.zeros(9)

@@ -9,7 +9,8 @@ any ALE game; the crop and background colour default to Pong's.
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import gymnasium as gym
 import numpy as np

@@ -47,7 +47,7 @@ class GridWorldConfig:
     hole_reward: float = 0.0
 
     @classmethod
-    def from_kwargs(cls, **kwargs: Any) -> "GridWorldConfig":
+    def from_kwargs(cls, **kwargs: Any) -> GridWorldConfig:
         """Build a config, rejecting unknown keys with a message that lists the valid ones."""
         valid = [f.name for f in fields(cls)]
         unknown = sorted(set(kwargs) - set(valid))

@@ -1,8 +1,8 @@
 """SB3 building blocks for Dict observations: the multi-sensor features extractor, its CNN
 branches and a replay buffer that stores each observation once."""
 
-from sb3_cv_rl.policies.double_dqn import DoubleDQN
 from sb3_cv_rl.policies.cnn import CNN_BODIES, book_cnn, nature_cnn, small_cnn
+from sb3_cv_rl.policies.double_dqn import DoubleDQN
 from sb3_cv_rl.policies.extractor import MultiSensorExtractor
 from sb3_cv_rl.policies.replay_buffer import LeanDictReplayBuffer, replay_memory_bytes
 

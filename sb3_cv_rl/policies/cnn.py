@@ -7,7 +7,7 @@ dummy forward pass, so a body never needs to know the image size.
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 from torch import nn
 

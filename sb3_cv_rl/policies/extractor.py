@@ -3,7 +3,8 @@ or by a sum, for any SB3 algorithm (``MultiInputPolicy``)."""
 
 from __future__ import annotations
 
-from typing import Any, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import torch
 from gymnasium import spaces
@@ -166,7 +167,9 @@ def _is_vector_space(space: spaces.Space) -> bool:
 
 
 def _default_cnn_width(choice: CnnChoice) -> int:
-    return CNN_OUTPUT_DIMS.get(choice, DEFAULT_CUSTOM_OUTPUT_DIM) if isinstance(choice, str) else DEFAULT_CUSTOM_OUTPUT_DIM
+    if isinstance(choice, str):
+        return CNN_OUTPUT_DIMS.get(choice, DEFAULT_CUSTOM_OUTPUT_DIM)
+    return DEFAULT_CUSTOM_OUTPUT_DIM
 
 
 def _image_branch(key: str, space: spaces.Box, choice: Any, width: int) -> ImageBranch:

@@ -105,16 +105,15 @@ class LeanDictReplayBuffer(ReplayBuffer):
         infos: list[dict[str, Any]],
     ) -> None:
         pos, following = self.pos, (self.pos + 1) % self.buffer_size
-        for env in np.flatnonzero(self.has_final[pos]):
-            del self.final_observations[(pos, int(env))]
+        for env in map(int, np.flatnonzero(self.has_final[pos])):
+            del self.final_observations[(pos, env)]
         self.has_final[pos] = False
         next_rows = {}
         for key, store in self.observations.items():
             shape = (self.n_envs, *self.obs_shape[key])  # Discrete keys come as (n_envs,)
             store[pos] = np.asarray(obs[key]).reshape(shape)
             store[following] = next_rows[key] = np.asarray(next_obs[key]).reshape(shape)
-        for env in np.flatnonzero(done):
-            env = int(env)
+        for env in map(int, np.flatnonzero(done)):
             self.has_final[pos, env] = True
             self.final_observations[(pos, env)] = {key: rows[env].copy() for key, rows in next_rows.items()}
         self.actions[pos] = np.asarray(action).reshape((self.n_envs, self.action_dim))

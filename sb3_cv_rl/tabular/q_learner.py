@@ -6,8 +6,9 @@ import io
 import json
 import os
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -83,6 +84,8 @@ class QLearner:
         self.env: gym.Env | None = None
         self.num_timesteps = 0
         self.num_episodes = 0
+        #: the env id a loaded table was trained on (None for a fresh learner)
+        self.saved_env_id: str | None = None
         self.exploration_rate = self.exploration_initial_eps
         self.q_table = np.zeros((0, 0))
         self.visits = np.zeros((0, 0), dtype=np.int64)
@@ -107,14 +110,16 @@ class QLearner:
         if isinstance(env, str):
             env = gym.make(env)
         self.check_spaces(env)
-        shape = (int(env.observation_space.n), int(env.action_space.n))
+        observation_space, action_space = env.observation_space, env.action_space
+        assert isinstance(observation_space, spaces.Discrete) and isinstance(action_space, spaces.Discrete)
+        shape = (int(observation_space.n), int(action_space.n))
         if self.q_table.shape != shape:
             if self.q_table.size:
                 raise ValueError(f"the Q-table has shape {self.q_table.shape}, the env needs {shape}")
             self.q_table = np.zeros(shape)
             self.visits = np.zeros(shape, dtype=np.int64)
-        self._state_offset = int(env.observation_space.start)
-        self._action_offset = int(env.action_space.start)
+        self._state_offset = int(observation_space.start)
+        self._action_offset = int(action_space.start)
         self.env = env
 
     def get_env(self) -> gym.Env | None:
@@ -152,7 +157,7 @@ class QLearner:
         callback: StepCallback | None = None,
         progress_bar: bool = False,
         reset_num_timesteps: bool = True,
-    ) -> "QLearner":
+    ) -> QLearner:
         """Run ε-greedy Q-learning for ``total_timesteps`` environment steps.
 
         :param total_timesteps: number of env steps.
@@ -209,6 +214,7 @@ class QLearner:
                 action = int(rng.integers(n_actions)) if uniform() < epsilon else greedy(row)
                 obs, reward, terminated, truncated, info = env.step(action + a_off)
                 next_state = int(obs) - s_off
+                reward = float(reward)
                 target = reward if terminated else reward + gamma * max(q[next_state])
                 count = visits[state][action] = visits[state][action] + 1
                 alpha = alpha0 if omega == 0.0 else alpha0 / count**omega
@@ -278,7 +284,7 @@ class QLearner:
         return write_bytes_atomic(path, buffer.getvalue())
 
     @classmethod
-    def load(cls, path: str | os.PathLike, env: gym.Env | str | None = None) -> "QLearner":
+    def load(cls, path: str | os.PathLike, env: gym.Env | str | None = None) -> QLearner:
         """Load a learner saved by :meth:`save`. The file is read with ``allow_pickle=False``:
         a Q-table file holds arrays and JSON only, so loading one cannot run code.
 
@@ -290,7 +296,7 @@ class QLearner:
         try:
             with np.load(path, allow_pickle=False) as data:
                 q_table = np.array(data["q_table"], dtype=float)
-                visits = np.array(data["visits"]) if "visits" in data else np.zeros(q_table.shape, np.int64)
+                visits: np.ndarray = np.array(data["visits"]) if "visits" in data else np.zeros(q_table.shape, np.int64)
                 meta = json.loads(str(data["meta"]))
         except FileNotFoundError:
             raise

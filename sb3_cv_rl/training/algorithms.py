@@ -52,7 +52,7 @@ def learner_class(algo: str) -> type:
 
 def learner_keys(algo: str) -> list[str]:
     """Constructor arguments of the learner that ``--hyperparams`` may set."""
-    parameters = inspect.signature(learner_class(algo).__init__).parameters
+    parameters = inspect.signature(learner_class(algo)).parameters
     return [name for name in parameters if name not in _MANAGED]
 
 
@@ -166,7 +166,8 @@ def build_learner(
 
         single = env.envs[0] if hasattr(env, "envs") else env
         kwargs = dqn_kwargs(learner_kwargs, single.observation_space)
-        return (DoubleDQN if double_q else DQN)(policy_for(single, policy), env, seed=seed, device=device, verbose=0, **kwargs)
+        learner = DoubleDQN if double_q else DQN
+        return learner(policy_for(single, policy), env, seed=seed, device=device, verbose=0, **kwargs)
     except (TypeError, ValueError, AssertionError) as error:
         raise UsageError(f"cannot build {algo} with {learner_kwargs}: {error}") from error
 

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import difflib
 import inspect
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import gymnasium as gym
 from gymnasium import spaces
@@ -127,7 +128,7 @@ def make_vec_env(
             if episode_log is not None:
                 env = RecordEpisodes(env, episode_log)
             if reward_scale != 1.0:
-                env = gym.wrappers.TransformReward(env, lambda reward: reward * reward_scale)
+                env = gym.wrappers.TransformReward(env, lambda reward: float(reward) * reward_scale)
             env = Monitor(env)
             env.reset(seed=seed + rank)
             env.action_space.seed(seed + rank)

@@ -105,7 +105,7 @@ def evaluate(
         obs, info = env.reset(seed=seed if episode == 0 else None)
         recording = episode < record_episodes
         if recording:
-            result.frames.append(env.render())
+            result.frames.append(np.asarray(env.render()))
         episode_return, length = 0.0, 0
         while True:
             action, _ = model.predict(obs, deterministic=deterministic)
@@ -115,7 +115,7 @@ def evaluate(
             episode_return += float(reward)
             length += 1
             if recording:
-                result.frames.append(env.render())
+                result.frames.append(np.asarray(env.render()))
             if terminated or truncated:
                 break
         result.returns.append(episode_return)

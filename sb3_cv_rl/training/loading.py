@@ -189,5 +189,6 @@ def _load_trusted(path: Path, device: str) -> Any:
     try:
         return DQN.load(path, env=None, device=device)
     except Exception as error:  # a corrupt or foreign file fails in many ways inside zipfile/torch
-        raise UsageError(f"cannot load {path}: {type(error).__name__}: {str(error).splitlines()[0] if str(error) else ''}; "
+        first_line = str(error).splitlines()[0] if str(error) else ""
+        raise UsageError(f"cannot load {path}: {type(error).__name__}: {first_line}; "
                          "is it a model written by train.py?") from None

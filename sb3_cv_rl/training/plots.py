@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import io
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import matplotlib
 
@@ -26,12 +26,12 @@ def _save(figure: plt.Figure, path: str | Path) -> Path:
 
 def rolling_mean(values: Sequence[float], window: int) -> np.ndarray:
     """Mean of the last ``window`` values at each point (fewer at the start)."""
-    values = np.asarray(values, dtype=float)
-    if values.size == 0:
-        return values
-    cumulative = np.cumsum(np.insert(values, 0, 0.0))
-    counts = np.minimum(np.arange(1, values.size + 1), window)
-    return (cumulative[1:] - cumulative[np.arange(values.size) + 1 - counts]) / counts
+    array = np.asarray(values, dtype=float)
+    if array.size == 0:
+        return array
+    cumulative = np.cumsum(np.insert(array, 0, 0.0))
+    counts = np.minimum(np.arange(1, array.size + 1), window)
+    return (cumulative[1:] - cumulative[np.arange(array.size) + 1 - counts]) / counts
 
 
 def learning_curve(
@@ -41,7 +41,7 @@ def learning_curve(
     """Episode return against timesteps, each episode a faint dot, with a rolling mean; with
     ``route_completion`` and ``collision`` (one value per episode, as the driving world
     reports them) a second panel shows their rolling means over training."""
-    driving = bool(route_completion) and collision is not None and len(route_completion) == len(returns)
+    driving = route_completion is not None and collision is not None and 0 < len(route_completion) == len(returns)
     figure, axes = plt.subplots(2 if driving else 1, 1, figsize=(7, 6.5 if driving else 4), sharex=True,
                                 squeeze=False)
     axis = axes[0, 0]

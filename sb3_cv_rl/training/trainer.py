@@ -14,8 +14,8 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList, Every
 import sb3_cv_rl
 from sb3_cv_rl.errors import UsageError
 from sb3_cv_rl.training import algorithms, plots, runs
-from sb3_cv_rl.training.env_factory import make_env, make_vec_env, resolve_env_id
 from sb3_cv_rl.training.callbacks import KeepBestModel, SaveProgress
+from sb3_cv_rl.training.env_factory import make_env, make_vec_env, resolve_env_id
 from sb3_cv_rl.training.episode_log import EpisodeLog, RecordEpisodes
 from sb3_cv_rl.training.evaluation import evaluate, grid_map
 from sb3_cv_rl.training.loading import load_model
@@ -82,7 +82,8 @@ def dqn_callbacks(settings: TrainSettings, preset: Preset, folder: runs.RunFolde
     ]
     keep_best = None
     if preset.eval_every > 0:
-        keep_best = KeepBestModel(make_env(settings.env_id, settings.env_kwargs), folder.file(algorithms.BEST_MODEL_FILE),
+        keep_best = KeepBestModel(make_env(settings.env_id, settings.env_kwargs),
+                                  folder.file(algorithms.BEST_MODEL_FILE),
                                   preset.eval_every_episodes, seed=settings.seed + BEST_MODEL_SEED_OFFSET)
         callbacks.append(EveryNTimesteps(preset.eval_every, keep_best))
     return CallbackList(callbacks), keep_best

@@ -9,8 +9,9 @@ from __future__ import annotations
 import dataclasses
 import math
 import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
 
 #: The sensors an observation Dict can hold, in the order they appear in it.
 SENSOR_NAMES = ("camera", "lidar", "birdeye", "lidar_scan", "state")
@@ -124,7 +125,7 @@ class DrivingConfig:
     @classmethod
     def from_params(
         cls, params: Mapping[str, Any] | None = None, **overrides: Any
-    ) -> "DrivingConfig":
+    ) -> DrivingConfig:
         """Build a config from a gym-carla ``params`` dict and/or keyword arguments.
 
         Keyword arguments override ``params``. CARLA-only keys (``port``, ``pixor``, ...) are

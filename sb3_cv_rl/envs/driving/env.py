@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -144,7 +145,8 @@ class DrivingEnv(gym.Env):
         network = self._network
         if self._world is None:
             # the pymunk LIDAR sees the bodies, so all within its range (Manhattan) must be synced
-            reach = (max(c.obs_range, c.lidar_scan_range) + 10.0) * math.sqrt(2) if c.lidar_backend == "pymunk" else 25.0
+            pymunk_reach = (max(c.obs_range, c.lidar_scan_range) + 10.0) * math.sqrt(2)
+            reach = pymunk_reach if c.lidar_backend == "pymunk" else 25.0
             self._world = World(network, c.number_of_vehicles, c.number_of_walkers, sync_radius=reach)
             self._raster = map_raster(network, c.metres_per_pixel)
             self._walls = walls_of(network)

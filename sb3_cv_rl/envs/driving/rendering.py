@@ -251,7 +251,7 @@ class Dashcam:
         fx, fy = math.cos(heading), math.sin(heading)
         return x + fx * self.mount_forward, y + fy * self.mount_forward, fx, fy, fy, -fx
 
-    def render(self, raster: MapRaster, ego: tuple[float, float, float], walls: "Walls",
+    def render(self, raster: MapRaster, ego: tuple[float, float, float], walls: Walls,
                corners: np.ndarray, heights: np.ndarray, colours: np.ndarray) -> np.ndarray:
         """The camera image (H, W, 3) uint8.
 

@@ -297,7 +297,7 @@ class RoadNetwork:
         self.lane_lengths = np.array([lane.length for lane in self.lanes])
         self.lane_offsets = np.concatenate([[0.0], np.cumsum(self.lane_lengths)[:-1]])
         self.lane_first_point = np.cumsum([0] + [len(lane.points) for lane in self.lanes])[:-1]
-        self.lane_last_point = self.lane_first_point + np.array([len(l.points) for l in self.lanes]) - 1
+        self.lane_last_point = self.lane_first_point + np.array([len(lane.points) for lane in self.lanes]) - 1
         self.flat_points = np.concatenate([lane.points for lane in self.lanes])
         self.flat_headings = np.concatenate([lane.headings for lane in self.lanes])
         self.flat_s = np.concatenate([lane.s + off for lane, off in zip(self.lanes, self.lane_offsets)])
@@ -307,8 +307,8 @@ class RoadNetwork:
             self.successor_matrix[lane.index, lane.successors] = True
         self.is_connector = np.array([lane.is_connector for lane in self.lanes])
         # connectors: the one lane they lead to / come from; road lanes: -1
-        self.connector_exit = np.array([l.successors[0] if l.is_connector else -1 for l in self.lanes])
-        self.connector_entry = np.array([l.predecessors[0] if l.is_connector else -1 for l in self.lanes])
+        self.connector_exit = np.array([lane.successors[0] if lane.is_connector else -1 for lane in self.lanes])
+        self.connector_entry = np.array([lane.predecessors[0] if lane.is_connector else -1 for lane in self.lanes])
         self.speed_limits = np.array([lane.speed_limit for lane in self.lanes])
         # the same per lane as plain Python lists, for loops over a few cars: lengths, connector
         # exits, successor sets, speed limits, whether it is a road lane (not a connector)
@@ -365,7 +365,7 @@ def _densify(points: np.ndarray, step: float = 0.5) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------- towns
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def grid_town() -> RoadNetwork:
     """The default town (what ``Town03`` means here): a 4 x 4 grid of two-lane roads, 70 m blocks,
     4-way and T intersections (kerb corners of 5.5 m radius), curved corners; about 270 m across
@@ -385,7 +385,7 @@ def grid_town() -> RoadNetwork:
     return RoadNetwork(nodes, edges, cut, name="grid")
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def loop_town() -> RoadNetwork:
     """A closed circuit with curves of several radii and no intersections (the easy map)."""
     nodes = np.array([[0, 0], [110, -10], [170, 30], [180, 100], [130, 150], [60, 130],

@@ -66,7 +66,7 @@ class Route:
 
     @classmethod
     def plan(cls, network: RoadNetwork, lane: int, s: float, length: float,
-             rng: np.random.Generator) -> "Route":
+             rng: np.random.Generator) -> Route:
         """A route from ``s`` metres along ``lane`` for ``length`` metres (plus 60 m of look-ahead),
         turning at random (uniformly among the ways on) at every node."""
         lanes = [lane]

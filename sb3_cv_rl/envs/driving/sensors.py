@@ -8,6 +8,7 @@ A :class:`Scene` holds what the sensors look at for one step and computes the sh
 from __future__ import annotations
 
 import math
+
 import cv2
 import numpy as np
 from gymnasium import spaces

@@ -142,7 +142,7 @@ class World:
         self._walker_parked = [True] * len(self.walker_bodies)
         self.collision = None
 
-    def step(self, ego: "EgoVehicle", dt: float, substeps: int, vehicle_from: np.ndarray,
+    def step(self, ego: EgoVehicle, dt: float, substeps: int, vehicle_from: np.ndarray,
              vehicle_to: np.ndarray, walker_from: np.ndarray, walker_to: np.ndarray) -> str | None:
         """Advance ``dt`` seconds in ``substeps`` pymunk steps; returns what the ego hit, if anything.
 
