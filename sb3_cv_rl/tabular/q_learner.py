@@ -151,6 +151,14 @@ class QLearner:
         return actions.reshape(states.shape) + self._action_offset, None
 
     # -- learning ----------------------------------------------------------------------
+    def _check_learn(self, total_timesteps: int) -> tuple[gym.Env, int]:
+        """The attached env (there must be one) and ``total_timesteps`` as an int."""
+        if self.env is None:
+            raise ValueError("QLearner has no env: pass one to the constructor or call set_env()")
+        if int(total_timesteps) < 1:
+            raise ValueError(f"total_timesteps must be >= 1, got {total_timesteps}")
+        return self.env, int(total_timesteps)
+
     def learn(
         self,
         total_timesteps: int,
@@ -167,15 +175,11 @@ class QLearner:
         :param reset_num_timesteps: start the step and episode counters (and the
             exploration schedule) from zero.
         """
-        if self.env is None:
-            raise ValueError("QLearner has no env: pass one to the constructor or call set_env()")
-        if int(total_timesteps) < 1:
-            raise ValueError(f"total_timesteps must be >= 1, got {total_timesteps}")
-        total_timesteps = int(total_timesteps)
+        env, total_timesteps = self._check_learn(total_timesteps)
         if reset_num_timesteps:
             self.num_timesteps = 0
             self.num_episodes = 0
-        env, rng = self.env, self.rng
+        rng = self.rng
         # The inner loop works on Python lists: indexing a 4-float list is several times
         # faster than indexing a numpy row, and the loop is the learner's whole cost.
         q = self.q_table.tolist()

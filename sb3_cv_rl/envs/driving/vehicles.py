@@ -186,7 +186,7 @@ class Traffic:
         self._update_poses()
         return self.poses
 
-    def _step_plain(self, dt: float, rng: np.random.Generator, obstacles: tuple[np.ndarray, ...],
+    def _step_plain(self, dt: float, rng: np.random.Generator, obstacles: tuple[np.ndarray, ...],  # noqa: C901 (a second copy of step, to be merged into it)
                     held_by_others: set[int]) -> np.ndarray:
         """:meth:`step` for a few cars, in plain Python floats: the same rules and the same
         arithmetic, operation for operation (a test checks that both give identical states),
