@@ -58,8 +58,9 @@ def _timesteps(text: str) -> int:
 
 
 def add_train_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--env", required=True, metavar="ID",
-                        help="environment id, e.g. sb3_cv_rl/FrozenLake-v0, FrozenLake-v1, CartPole-v1")
+    parser.add_argument("--env", metavar="ID",
+                        help="environment id, e.g. sb3_cv_rl/FrozenLake-v0, FrozenLake-v1, CartPole-v1 "
+                             "(required unless --resume)")
     parser.add_argument("--algo", default="auto", choices=["auto", "qlearning", "dqn"],
                         help="learner; auto: the tabular Q-learner for Discrete×Discrete envs, SB3 DQN otherwise")
     parser.add_argument("--timesteps", type=_timesteps, default=None, metavar="N",
@@ -77,6 +78,14 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
                         help="parallel copies of the env for DQN (DummyVecEnv, default 1)")
     parser.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"],
                         help="torch device for DQN (default auto)")
+    parser.add_argument("--checkpoint-every", type=_non_negative_int, default=None, metavar="N",
+                        help="write a checkpoint every N steps, and at least every 10 minutes "
+                             "(default: the preset's checkpoint_every; 0: every 10 minutes only)")
+    parser.add_argument("--no-replay-checkpoint", action="store_true",
+                        help="leave the DQN replay buffer out of checkpoints (a resumed run refills it)")
+    parser.add_argument("--resume", metavar="RUN_DIR", default=None,
+                        help="continue an interrupted, killed or crashed run (its folder or .partial folder) "
+                             "from its last checkpoint, with the settings of its config.yaml")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -130,6 +139,14 @@ def run_train(args: argparse.Namespace) -> int:
     from sb3_cv_rl.training.presets import parse_assignments
     from sb3_cv_rl.training.trainer import TrainSettings, summary_line, train
 
+    if args.resume is not None:
+        if args.env is not None:
+            raise UsageError("--resume continues a run with the settings of its config.yaml; give it without --env")
+        summary = train(TrainSettings(env_id="", progress=not args.no_progress), resume_dir=args.resume)
+        print(summary_line(summary))
+        return 0
+    if args.env is None:
+        raise UsageError("--env ID is required (or --resume RUN_DIR to continue a run)")
     settings = TrainSettings(
         env_id=args.env,
         algo=args.algo,
@@ -142,6 +159,8 @@ def run_train(args: argparse.Namespace) -> int:
         n_envs=args.n_envs,
         device=args.device,
         progress=not args.no_progress,
+        checkpoint_every=args.checkpoint_every,
+        replay_checkpoint=not args.no_replay_checkpoint,
     )
     summary = train(settings)
     print(summary_line(summary))

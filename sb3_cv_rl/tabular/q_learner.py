@@ -210,7 +210,11 @@ class QLearner:
         obs, _ = env.reset(seed=self.seed if self.num_episodes == 0 else None)
         state = int(obs) - s_off
         episode = self.num_episodes
-        epsilon = schedule(episode, 0.0)
+        # as SB3's learn(reset_num_timesteps=False): a continued run's schedule goes on over
+        # the steps done so far plus these
+        done_before = self.num_timesteps
+        horizon = done_before + total_timesteps
+        epsilon = schedule(episode, done_before / horizon)
         uniform = rng.random
         try:
             for step in range(total_timesteps):
@@ -230,9 +234,9 @@ class QLearner:
                     self.num_episodes = episode
                     obs, _ = env.reset()
                     state = int(obs) - s_off
-                    epsilon = schedule(episode, (step + 1) / total_timesteps)
+                    epsilon = schedule(episode, (done_before + step + 1) / horizon)
                 elif linear:
-                    epsilon = schedule(episode, (step + 1) / total_timesteps)
+                    epsilon = schedule(episode, (done_before + step + 1) / horizon)
                 self.exploration_rate = epsilon
                 if bar is not None and (step + 1) % 1000 == 0:
                     bar.update(1000)
@@ -248,7 +252,7 @@ class QLearner:
         finally:
             sync_tables()
             if bar is not None:
-                bar.update(self.num_timesteps - bar.n)
+                bar.update(self.num_timesteps - done_before - bar.n)
                 bar.close()
         return self
 

@@ -55,6 +55,10 @@ class EpisodeLog:
         present = {key for row in self.rows for key in row}
         return [*PROGRESS_COLUMNS, *(key for key in EPISODE_INFO_COLUMNS if key in present)]
 
+    def elapsed(self) -> float:
+        """Seconds since the run started (a resumed run's clock goes on from its checkpoint)."""
+        return time.perf_counter() - self.start
+
     def column(self, key: str) -> list[float]:
         """One column over all rows (rows without it are skipped)."""
         return [row[key] for row in self.rows if key in row]

@@ -12,7 +12,7 @@ from sb3_cv_rl.errors import UsageError
 
 #: Keys of a preset that configure the run rather than the learner's constructor.
 RUN_KEYS = ("n_timesteps", "eval_episodes", "policy", "reward_scale", "double_q", "eval_every",
-            "eval_every_episodes")
+            "eval_every_episodes", "checkpoint_every")
 
 
 @dataclass
@@ -29,6 +29,7 @@ class Preset:
     eval_every: int = 0
     eval_every_episodes: int = 10
     learner_kwargs: dict[str, Any] = field(default_factory=dict)
+    checkpoint_every: int = 0
 
 
 def preset_table(algo: str) -> dict[str, dict[str, Any]]:
@@ -100,8 +101,10 @@ def resolve_preset(
         raise UsageError(f"double_q must be true or false, got {double_q!r}")
     eval_every = settings.pop("eval_every", 0)
     eval_every_episodes = settings.pop("eval_every_episodes", 10)
-    for key, value in (("eval_every", eval_every), ("eval_every_episodes", eval_every_episodes)):
+    checkpoint_every = settings.pop("checkpoint_every", 0)
+    for key, value in (("eval_every", eval_every), ("eval_every_episodes", eval_every_episodes),
+                       ("checkpoint_every", checkpoint_every)):
         if not isinstance(value, int) or isinstance(value, bool) or value < 0:
             raise UsageError(f"{key} must be an integer >= 0, got {value!r}")
     return Preset(algo, env_id, int(n_timesteps), int(eval_episodes), policy, float(reward_scale), double_q,
-                  eval_every, max(1, eval_every_episodes), settings)
+                  eval_every, max(1, eval_every_episodes), settings, checkpoint_every=checkpoint_every)

@@ -49,6 +49,20 @@ class RunFolder:
         self.path = parent / f".{final.name}.partial"
         self.path.mkdir(parents=True)
 
+    @classmethod
+    def reopen(cls, run_dir: str | Path) -> RunFolder:
+        """An existing run folder to continue (``train.py --resume``): a completed folder goes
+        back under its hidden ``.partial`` name until it completes again."""
+        folder = cls.__new__(cls)
+        run_dir = Path(run_dir)
+        match = re.fullmatch(r"\.(.+)\.partial", run_dir.name)
+        if match:
+            folder.final_path, folder.path = run_dir.parent / match.group(1), run_dir
+        else:
+            folder.final_path, folder.path = run_dir, run_dir.parent / f".{run_dir.name}.partial"
+            os.replace(run_dir, folder.path)
+        return folder
+
     def file(self, name: str) -> Path:
         return self.path / name
 

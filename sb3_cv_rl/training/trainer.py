@@ -3,9 +3,11 @@ learn, save, evaluate, plot, and write the run folder."""
 
 from __future__ import annotations
 
+import json
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
 from typing import Any
 
 import cv2
@@ -15,10 +17,21 @@ import sb3_cv_rl
 from sb3_cv_rl.errors import UsageError
 from sb3_cv_rl.training import algorithms, plots, runs
 from sb3_cv_rl.training.callbacks import KeepBestModel, SaveProgress
+from sb3_cv_rl.training.checkpoints import (
+    BUFFER_FILE,
+    SaveCheckpoints,
+    TabularCheckpoints,
+    checkpoint_folder,
+    load_replay_buffer,
+    read_progress,
+    read_state,
+    remove_checkpoint,
+    write_checkpoint,
+)
 from sb3_cv_rl.training.env_factory import make_env, make_vec_env, resolve_env_id
 from sb3_cv_rl.training.episode_log import EpisodeLog, RecordEpisodes
 from sb3_cv_rl.training.evaluation import evaluate, grid_map
-from sb3_cv_rl.training.loading import load_model
+from sb3_cv_rl.training.loading import PLAIN_FIELDS, load_model, read_run_config, read_zip_data
 from sb3_cv_rl.training.presets import Preset, resolve_preset
 
 #: Evaluation episodes are seeded apart from training's, so they are fresh episodes.
@@ -42,6 +55,8 @@ class TrainSettings:
     n_envs: int = 1
     device: str = "auto"
     progress: bool = True
+    checkpoint_every: int | None = None
+    replay_checkpoint: bool = True
 
 
 def check_device(device: str) -> None:
@@ -122,121 +137,267 @@ def summary_line(summary: dict[str, Any]) -> str:
     return " ".join(parts)
 
 
-def train(settings: TrainSettings) -> dict[str, Any]:
-    """Run one training job and return its summary (also written to ``summary.json``).
+@dataclass
+class RunPlan:
+    """What the settings and the preset resolve to, before anything is built."""
 
-    :raises UsageError: for any setting the user can fix; nothing is written then.
-    """
-    # 1. Check everything the user gave before anything is written.
+    settings: TrainSettings
+    algo: str
+    preset: Preset
+    total_timesteps: int
+    eval_episodes: int
+    checkpoint_every: int
+    policy: str | None
+    tabular_map: Any
+
+
+def check_settings(settings: TrainSettings) -> None:
+    """One-line errors for values no run can use."""
     if settings.timesteps is not None and settings.timesteps < 1:
         raise UsageError(f"--timesteps must be a positive integer, got {settings.timesteps}")
     if settings.eval_episodes is not None and settings.eval_episodes < 0:
         raise UsageError(f"--eval-episodes must be >= 0, got {settings.eval_episodes}")
     if settings.n_envs < 1:
         raise UsageError(f"--n-envs must be >= 1, got {settings.n_envs}")
+    if settings.checkpoint_every is not None and settings.checkpoint_every < 0:
+        raise UsageError(f"--checkpoint-every must be >= 0, got {settings.checkpoint_every}")
     check_device(settings.device)
     resolve_env_id(settings.env_id)
+
+
+def plan_run(settings: TrainSettings) -> RunPlan:
+    """Choose the learner and resolve its preset; check that the replay buffer fits."""
+    check_settings(settings)
+    probe = make_env(settings.env_id, settings.env_kwargs)
+    try:
+        algo = algorithms.choose_algo(settings.algo, probe, settings.env_id)
+        if algo == "qlearning" and settings.n_envs != 1:
+            raise UsageError("--n-envs applies to dqn only; the tabular Q-learner uses one env")
+        preset = resolve_preset(algo, settings.env_id, settings.hyperparams, algorithms.learner_keys(algo))
+        if algo == "dqn":
+            check_replay_memory(preset.learner_kwargs, probe)
+        return RunPlan(
+            settings, algo, preset,
+            total_timesteps=settings.timesteps or preset.n_timesteps,
+            eval_episodes=preset.eval_episodes if settings.eval_episodes is None else settings.eval_episodes,
+            checkpoint_every=(preset.checkpoint_every if settings.checkpoint_every is None
+                              else settings.checkpoint_every),
+            policy=algorithms.policy_for(probe, preset.policy) if algo == "dqn" else None,
+            tabular_map=grid_map(probe) if algo == "qlearning" else None,
+        )
+    finally:
+        probe.close()
+
+
+def run_config(plan: RunPlan) -> dict[str, Any]:
+    """What ``config.yaml`` records: every setting that produced the run."""
+    settings, preset = plan.settings, plan.preset
+    return {
+        **asdict(settings),
+        "algo": plan.algo,
+        "algo_requested": settings.algo,
+        "total_timesteps": plan.total_timesteps,
+        "eval_episodes": plan.eval_episodes,
+        "policy": plan.policy,
+        "reward_scale": preset.reward_scale,
+        "double_q": preset.double_q,
+        "eval_every": preset.eval_every,
+        "eval_every_episodes": preset.eval_every_episodes,
+        "checkpoint_every": plan.checkpoint_every,
+        "hyperparams": preset.learner_kwargs,
+        "hyperparams_overrides": settings.hyperparams,
+        "sb3_cv_rl_version": sb3_cv_rl.__version__,
+        "command": " ".join(sys.argv),
+    }
+
+
+def learn(plan: RunPlan, model: Any, folder: runs.RunFolder, log: EpisodeLog,
+          checkpoint: dict[str, Any] | None) -> tuple[bool, KeepBestModel | None, float]:
+    """Train up to the plan's total steps, checkpointing; Ctrl-C stops learning but keeps what
+    was learnt. Returns (interrupted, the best-model keeper, wall time of the whole run, from
+    the episode log's clock)."""
+    settings, algo = plan.settings, plan.algo
+    done_before = int(model.num_timesteps) if checkpoint is not None else 0
+    keep_best: KeepBestModel | None = None
+    interrupted = False
+    try:
+        if algo == "dqn":
+            callback, keep_best = dqn_callbacks(settings, plan.preset, folder, log, plan.total_timesteps)
+            if keep_best is not None and checkpoint is not None:
+                restore_best_model_keeper(keep_best, checkpoint["state"], callback, done_before)
+            callback.callbacks.append(SaveCheckpoints(folder.path, algo, log, plan.checkpoint_every,
+                                                      settings.replay_checkpoint, keep_best))
+            model.learn(total_timesteps=plan.total_timesteps - done_before, progress_bar=settings.progress,
+                        callback=callback, reset_num_timesteps=checkpoint is None)
+        else:
+            saver = TabularCheckpoints(model, folder.path, log, plan.checkpoint_every)
+            model.learn(total_timesteps=plan.total_timesteps - done_before, progress_bar=settings.progress,
+                        callback=saver, reset_num_timesteps=checkpoint is None)
+    except KeyboardInterrupt:
+        interrupted = True
+        print("\ninterrupted: saving the model trained so far", file=sys.stderr)
+    return interrupted, keep_best, log.elapsed()
+
+
+def save_and_evaluate(plan: RunPlan, model: Any, folder: runs.RunFolder, log: EpisodeLog, interrupted: bool,
+                      keep_best: KeepBestModel | None, wall_time: float) -> dict[str, Any]:
+    """Save the model, the progress and the pictures; evaluate (unless interrupted); the summary."""
+    settings, algo = plan.settings, plan.algo
+    algorithms.save_learner(algo, model, folder.path)
+    log.save(folder.file(runs.PROGRESS_FILE))
+    if interrupted:  # what --resume continues from
+        write_checkpoint(folder.path, algo, model, log, wall_time, settings.replay_checkpoint, keep_best)
+    plots.learning_curve(
+        log.column("timesteps"), log.column("return"),
+        folder.file(runs.CURVE_FILE), f"{settings.env_id} — {algo}, seed {settings.seed}",
+        route_completion=log.column("route_completion"), collision=log.column("collision"),
+    )
+    if plan.tabular_map is not None:
+        plots.value_policy_map(model.q_table, plan.tabular_map, folder.file(runs.VALUE_MAP_FILE),
+                               f"{settings.env_id}: max Q and greedy policy")
+    summary: dict[str, Any] = {
+        "env_id": settings.env_id,
+        "algo": algo,
+        "seed": settings.seed,
+        "total_timesteps": int(getattr(model, "num_timesteps", log.timesteps)),
+        "wall_time_s": round(wall_time, 3),
+        "train_episodes": len(log.rows),
+        "interrupted": interrupted,
+        "evaluated_model": algorithms.MODEL_FILES[algo],
+    }
+    evaluated = model
+    if keep_best is not None:
+        keep_best.env.close()
+        summary["best_model_history"] = keep_best.history
+        if keep_best.best_step is not None:
+            # the final evaluation plays the best model, on episodes it was not chosen on
+            summary["evaluated_model"] = algorithms.BEST_MODEL_FILE
+            summary["best_model_step"] = keep_best.best_step
+            evaluated = load_model(folder.file(algorithms.BEST_MODEL_FILE), device=settings.device)
+    evaluation = None if interrupted else final_evaluation(evaluated, settings, plan.eval_episodes, summary)
+    if evaluation is None:
+        summary.update({"eval_episodes": 0, "mean_return": None, "std_return": None})
+    else:
+        summary.update(evaluation.summary())
+    return summary
+
+
+def train(settings: TrainSettings, resume_dir: str | Path | None = None) -> dict[str, Any]:
+    """Run one training job and return its summary (also written to ``summary.json``).
+
+    :param resume_dir: continue this run folder (or its ``.partial`` folder) from its last
+        checkpoint up to its total steps, with the settings of its ``config.yaml``
+        (``settings`` then only gives ``progress``); see :func:`resume_settings`.
+    :raises UsageError: for any setting the user can fix; nothing is written then.
+    """
+    checkpoint: dict[str, Any] | None = None
+    if resume_dir is not None:
+        settings, checkpoint = resume_settings(Path(resume_dir), settings.progress)
     # OpenCV's worker threads only add overhead on small sensor images (measured on the
     # driving world); leave the cores to the simulation and torch.
     cv2.setNumThreads(1)
-    probe = make_env(settings.env_id, settings.env_kwargs)
-    algo = algorithms.choose_algo(settings.algo, probe, settings.env_id)
-    if algo == "qlearning" and settings.n_envs != 1:
-        raise UsageError("--n-envs applies to dqn only; the tabular Q-learner uses one env")
-    preset = resolve_preset(algo, settings.env_id, settings.hyperparams, algorithms.learner_keys(algo))
-    total_timesteps = settings.timesteps or preset.n_timesteps
-    eval_episodes = preset.eval_episodes if settings.eval_episodes is None else settings.eval_episodes
-    policy = algorithms.policy_for(probe, preset.policy) if algo == "dqn" else None
-    tabular_map = grid_map(probe) if algo == "qlearning" else None
-    if algo == "dqn":
-        check_replay_memory(preset.learner_kwargs, probe)
-    probe.close()
+    # 1. Check everything the user gave before anything is written.
+    plan = plan_run(settings)
 
-    # 2. Build the learner, then open the run folder.
+    # 2. Build the learner (from the checkpoint when resuming), then open the run folder.
     log = EpisodeLog()
-    if algo == "qlearning":
+    if plan.algo == "qlearning":
         train_env = RecordEpisodes(make_env(settings.env_id, settings.env_kwargs), log)
     else:
         train_env = make_vec_env(settings.env_id, settings.env_kwargs, settings.n_envs, settings.seed, log,
-                                 reward_scale=preset.reward_scale)
-    model = algorithms.build_learner(algo, train_env, preset.learner_kwargs, settings.seed, settings.device, policy,
-                                     double_q=preset.double_q)
-    folder = runs.RunFolder(settings.output, settings.env_id, algo, settings.seed)
+                                 reward_scale=plan.preset.reward_scale)
+    model = algorithms.build_learner(plan.algo, train_env, plan.preset.learner_kwargs, settings.seed,
+                                     settings.device, plan.policy, double_q=plan.preset.double_q)
+    if checkpoint is not None:
+        model = restore_checkpoint(checkpoint, plan.algo, model, train_env, log, settings.device)
+        folder = runs.RunFolder.reopen(checkpoint["run_dir"])
+    else:
+        folder = runs.RunFolder(settings.output, settings.env_id, plan.algo, settings.seed)
     try:
-        config = {
-            **asdict(settings),
-            "algo": algo,
-            "algo_requested": settings.algo,
-            "total_timesteps": total_timesteps,
-            "eval_episodes": eval_episodes,
-            "policy": policy,
-            "reward_scale": preset.reward_scale,
-            "double_q": preset.double_q,
-            "eval_every": preset.eval_every,
-            "eval_every_episodes": preset.eval_every_episodes,
-            "hyperparams": preset.learner_kwargs,
-            "hyperparams_overrides": settings.hyperparams,
-            "sb3_cv_rl_version": sb3_cv_rl.__version__,
-            "command": " ".join(sys.argv),
-        }
-        folder.write_yaml(runs.CONFIG_FILE, config)
-
-        # 3. Learn; Ctrl-C stops learning but still saves what was learnt.
-        interrupted = False
-        keep_best: KeepBestModel | None = None
-        start = time.perf_counter()
-        try:
-            if algo == "dqn":
-                callback, keep_best = dqn_callbacks(settings, preset, folder, log, total_timesteps)
-                model.learn(total_timesteps=total_timesteps, progress_bar=settings.progress, callback=callback)
-            else:
-                model.learn(total_timesteps=total_timesteps, progress_bar=settings.progress)
-        except KeyboardInterrupt:
-            interrupted = True
-            print("\ninterrupted: saving the model trained so far", file=sys.stderr)
-        wall_time = time.perf_counter() - start
-
+        if checkpoint is None:
+            folder.write_yaml(runs.CONFIG_FILE, run_config(plan))
+        # 3. Learn, checkpointing.
+        interrupted, keep_best, wall_time = learn(plan, model, folder, log, checkpoint)
         # 4. Save, evaluate (unless interrupted), plot.
-        algorithms.save_learner(algo, model, folder.path)
-        log.save(folder.file(runs.PROGRESS_FILE))
-        plots.learning_curve(
-            log.column("timesteps"), log.column("return"),
-            folder.file(runs.CURVE_FILE), f"{settings.env_id} — {algo}, seed {settings.seed}",
-            route_completion=log.column("route_completion"), collision=log.column("collision"),
-        )
-        if tabular_map is not None:
-            plots.value_policy_map(model.q_table, tabular_map, folder.file(runs.VALUE_MAP_FILE),
-                                   f"{settings.env_id}: max Q and greedy policy")
-        summary: dict[str, Any] = {
-            "env_id": settings.env_id,
-            "algo": algo,
-            "seed": settings.seed,
-            "total_timesteps": int(getattr(model, "num_timesteps", log.timesteps)),
-            "wall_time_s": round(wall_time, 3),
-            "train_episodes": len(log.rows),
-            "interrupted": interrupted,
-        }
-        evaluated = model
-        summary["evaluated_model"] = algorithms.MODEL_FILES[algo]
-        if keep_best is not None:
-            keep_best.env.close()
-            summary["best_model_history"] = keep_best.history
-            if keep_best.best_step is not None:
-                # the final evaluation plays the best model, on episodes it was not chosen on
-                summary["evaluated_model"] = algorithms.BEST_MODEL_FILE
-                summary["best_model_step"] = keep_best.best_step
-                evaluated = load_model(folder.file(algorithms.BEST_MODEL_FILE), device=settings.device)
-        evaluation = None if interrupted else final_evaluation(evaluated, settings, eval_episodes, summary)
-        if evaluation is None:
-            summary.update({"eval_episodes": 0, "mean_return": None, "std_return": None})
-        else:
-            summary.update(evaluation.summary())
+        summary = save_and_evaluate(plan, model, folder, log, interrupted, keep_best, wall_time)
+        if checkpoint is not None:
+            summary["resumed_from_step"] = int(checkpoint["state"]["step"])
         summary["run_dir"] = str(folder.final_path)
+        if not interrupted:
+            remove_checkpoint(folder.path)
         folder.write_json(runs.SUMMARY_FILE, summary)
         folder.finish()
     except BaseException:
-        folder.discard()
+        if checkpoint_folder(folder.path) is None:
+            folder.discard()
+        else:
+            print(f"\nthe run stopped; continue it from its last checkpoint with: train.py --resume {folder.path}",
+                  file=sys.stderr)
         raise
     finally:
         train_env.close()
     return summary
+
+
+def resume_settings(run_dir: Path, progress: bool) -> tuple[TrainSettings, dict[str, Any]]:
+    """The settings of the run in ``run_dir`` (its ``config.yaml``) and its last checkpoint.
+
+    :raises UsageError: no such run, a run that completed, or one without a checkpoint.
+    """
+    if not run_dir.is_dir():
+        raise UsageError(f"--resume {run_dir}: no such folder; pass a run folder written by train.py")
+    summary_path = run_dir / runs.SUMMARY_FILE
+    if summary_path.is_file():
+        try:
+            finished = not json.loads(summary_path.read_text()).get("interrupted", False)
+        except ValueError:
+            finished = False
+        if finished:
+            raise UsageError(f"--resume {run_dir}: that run completed; start a new one with train.py --env ...")
+    folder = checkpoint_folder(run_dir)
+    if folder is None:
+        raise UsageError(f"--resume {run_dir}: the run has no checkpoint to continue from (it stopped before its "
+                         "first one); start it again")
+    config = read_run_config(run_dir)
+    names = {f.name for f in fields(TrainSettings)}
+    settings = TrainSettings(**{key: value for key, value in config.items() if key in names and key != "progress"},
+                             progress=progress)
+    settings.timesteps = int(config.get("total_timesteps") or settings.timesteps or 0) or None
+    return settings, {"run_dir": run_dir, "folder": folder, "state": read_state(folder), "config": config}
+
+
+def restore_checkpoint(checkpoint: dict[str, Any], algo: str, model: Any, train_env: Any, log: EpisodeLog,
+                       device: str) -> Any:
+    """Load the checkpoint's learner, replay buffer and episode log into the freshly built ones."""
+    folder: Path = checkpoint["folder"]
+    state = checkpoint["state"]
+    if algo == "qlearning":
+        from sb3_cv_rl.tabular import QLearner
+
+        model = QLearner.load(folder / algorithms.MODEL_FILES[algo], env=train_env)
+    else:
+        model.set_parameters(str(folder / algorithms.MODEL_FILES[algo]), exact_match=True, device=device)
+        data = read_zip_data(folder / algorithms.MODEL_FILES[algo])
+        for name in PLAIN_FIELDS:
+            if isinstance(data.get(name), (int, float)):
+                setattr(model, name, data[name])
+        if state.get("replay_buffer") and (folder / BUFFER_FILE).is_file():
+            load_replay_buffer(model.replay_buffer, folder / BUFFER_FILE)
+    model.num_timesteps = int(state["step"])
+    log.rows = read_progress(folder)
+    log.timesteps = int(state["step"])
+    log.start = time.perf_counter() - float(state["wall_time_s"])
+    print(f"resuming {checkpoint['run_dir']} from step {state['step']:,}", file=sys.stderr, flush=True)
+    return model
+
+
+def restore_best_model_keeper(keep_best: KeepBestModel, state: dict[str, Any], callbacks: CallbackList,
+                              done_before: int) -> None:
+    """The best model's figures so far, and the periodic evaluations' schedule, as they were."""
+    kept = state.get("best_model") or {}
+    keep_best.best_return = kept.get("best_return", keep_best.best_return)
+    keep_best.best_step = kept.get("best_step")
+    keep_best.history = list(kept.get("history", []))
+    for callback in callbacks.callbacks:  # EveryNTimesteps fires at its next multiple, not at once
+        if isinstance(callback, EveryNTimesteps):
+            callback.last_time_trigger = done_before - done_before % callback.n_steps

@@ -9,6 +9,8 @@
 #   eval_every     every this many steps, play eval_every_episodes deterministic episodes and
 #                  keep the best model as best_model.zip (0: off); the final evaluation then
 #                  plays best_model.zip
+#   checkpoint_every  write a checkpoint (model, replay buffer, progress) every this many
+#                  steps, and at least every 10 minutes, for train.py --resume (0: time only)
 # Classes are named as strings: policy_kwargs.features_extractor_class (MultiSensorExtractor,
 # CombinedExtractor, ...) and replay_buffer_class (Dict observations default to
 # LeanDictReplayBuffer, which stores each observation once).
@@ -21,6 +23,7 @@ default:
   double_q: false
   eval_every: 0
   eval_every_episodes: 10
+  checkpoint_every: 25000
   learning_rate: 0.0001
   buffer_size: 100000
   learning_starts: 1000
@@ -65,6 +68,7 @@ sb3_cv_rl/Driving-v0:
   double_q: true
   eval_every: 10000
   eval_every_episodes: 10
+  checkpoint_every: 20000
   learning_rate: 0.0001
   buffer_size: 100000
   learning_starts: 5000
@@ -103,6 +107,7 @@ sb3_cv_rl/Pong-v0:
   double_q: true
   eval_every: 50000
   eval_every_episodes: 5
+  checkpoint_every: 50000
   learning_rate: 0.0001
   buffer_size: 100000
   learning_starts: 10000

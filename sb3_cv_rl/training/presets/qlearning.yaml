@@ -2,6 +2,8 @@
 # An env's entry is merged over `default`. Besides the learner's constructor arguments:
 #   n_timesteps    env steps of training when --timesteps is not given
 #   eval_episodes  greedy evaluation episodes when --eval-episodes is not given
+#   checkpoint_every  write a checkpoint (the Q-table, progress) every this many steps, and
+#                  at least every 10 minutes, for train.py --resume (0: time only)
 
 default:
   # Tuned on Gymnasium's slippery FrozenLake-v1: per-pair step size 1/n^0.6 averages the
@@ -9,6 +11,7 @@ default:
   # the greedy policy to match value iteration's (benchmarks/tabular.py measures it).
   n_timesteps: 120000
   eval_episodes: 1000
+  checkpoint_every: 100000
   learning_rate: 1.0
   learning_rate_decay: 0.6
   gamma: 0.99
