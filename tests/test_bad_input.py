@@ -114,3 +114,39 @@ def test_a_replay_buffer_larger_than_the_free_memory_is_refused(capsys, tmp_path
     check_usage_error(capsys, tmp_path, TRAIN + ["--env", "sb3_cv_rl/Driving-v0", "--output", str(tmp_path / "out"),
                                                  "--hyperparams", "buffer_size=1000000000"],
                       "the replay buffer needs 24", "GB (1,000,000,000 transitions)", "buffer_size=N")
+
+
+@pytest.mark.parametrize("override, fragment", [
+    ("buffer_size=0", "buffer_size must be a whole number >= 1, got 0"),
+    ("learning_rate=-0.001", "learning_rate must be > 0, got -0.001"),
+    ("batch_size=512 buffer_size=100", "batch_size=512 is larger than buffer_size=100"),
+    ("gamma=1.5", "gamma must be in [0, 1], got 1.5"),
+    ("gamma=-0.1", "gamma must be in [0, 1], got -0.1"),
+    ("exploration_final_eps=2", "exploration_final_eps must be in [0, 1]"),
+    ("target_update_interval=0", "target_update_interval must be > 0"),
+    ("learning_rate=fast", "learning_rate 'fast' is not a number"),
+])
+def test_dqn_values_sb3_would_reject_mid_run_are_refused_at_start(capsys, tmp_path, override, fragment):
+    check_usage_error(capsys, tmp_path, [*TRAIN, "--env", "CartPole-v1", "--output", str(tmp_path / "out"),
+                                         "--hyperparams", *override.split()], fragment)
+
+
+def test_an_output_folder_that_cannot_be_made_is_one_line(capsys, tmp_path):
+    # /sys refuses new folders even to root (a read-only place for any user)
+    line = check_usage_error(capsys, tmp_path, [*TRAIN, "--env", "sb3_cv_rl/FrozenLake-v0", "--output",
+                                                "/sys/sb3-cv-rl-test"], "cannot create a run folder under /sys")
+    assert "--output" in line
+
+
+def test_a_full_disk_mid_run_is_one_line_and_leaves_no_half_written_folder(capsys, tmp_path, monkeypatch):
+    import errno
+
+    from sb3_cv_rl.training import plots
+
+    def disk_full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(plots, "learning_curve", disk_full)  # the first write after learning
+    check_usage_error(capsys, tmp_path, [*TRAIN, "--env", "sb3_cv_rl/FrozenLake-v0", "--output",
+                                         str(tmp_path / "out")], "No space left on device", "nothing was kept")
+    assert not any((tmp_path / "out").rglob("*.partial"))

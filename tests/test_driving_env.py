@@ -79,6 +79,26 @@ def test_action_decoding_follows_gym_carla():
     assert continuous._decode(np.array([0.0, 0.5])) == pytest.approx((0.0, 0.15))
 
 
+@pytest.mark.parametrize("action", [9, -1, 2.5, np.nan, np.array([1, 2])])
+def test_an_action_outside_the_discrete_space_is_a_value_error_naming_it(action):
+    env = gym.make("sb3_cv_rl/Driving-v0")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action .* is not one of the 9 discrete actions 0\.\.8"):
+        env.step(action)
+    assert np.isfinite(env.step(np.int64(8))[1])  # the env still works
+
+
+@pytest.mark.parametrize("action", [[np.nan, 0.0], [0.0, np.inf], [-np.inf, 1.0], [0.5]])
+def test_a_non_finite_continuous_action_is_a_value_error_naming_it(action):
+    env = gym.make("sb3_cv_rl/Driving-v0", discrete=False)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"must be two finite numbers") as error:
+        env.step(np.array(action, dtype=np.float32))
+    assert repr(np.array(action, dtype=np.float32)) in str(error.value)
+    observation, reward, *_ = env.step(np.array([5.0, -7.0], dtype=np.float32))  # out of range: clipped
+    assert np.isfinite(reward) and all(np.isfinite(value).all() for value in observation.values())
+
+
 @pytest.mark.parametrize("town", ["grid", "random"])
 def test_seeded_runs_repeat_exactly(town):
     def run() -> tuple[list[dict], list[float]]:

@@ -119,6 +119,45 @@ def dqn_kwargs(learner_kwargs: dict[str, Any], observation_space: gym.spaces.Spa
     return kwargs
 
 
+def check_dqn_values(kwargs: dict[str, Any]) -> None:
+    """Refuse, before anything is written, values that SB3 would only reject (or misuse) mid-run.
+
+    :raises UsageError: naming the key and its value.
+    """
+    def number(key: str) -> float | None:
+        value = kwargs.get(key)
+        if value is None or isinstance(value, str):  # absent, or a schedule checked elsewhere
+            return None
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise UsageError(f"{key} must be a number, got {value!r}")
+        return float(value)
+
+    buffer_size = number("buffer_size")
+    if buffer_size is not None and (buffer_size < 1 or buffer_size != int(buffer_size)):
+        raise UsageError(f"buffer_size must be a whole number >= 1, got {kwargs['buffer_size']!r}")
+    batch_size = number("batch_size")
+    if batch_size is not None and (batch_size < 1 or batch_size != int(batch_size)):
+        raise UsageError(f"batch_size must be a whole number >= 1, got {kwargs['batch_size']!r}")
+    if batch_size is not None and buffer_size is not None and batch_size > buffer_size:
+        raise UsageError(f"batch_size={int(batch_size)} is larger than buffer_size={int(buffer_size)}; "
+                         "a batch is drawn from the buffer")
+    learning_rate = number("learning_rate")
+    if learning_rate is not None and not learning_rate > 0:
+        raise UsageError(f"learning_rate must be > 0, got {kwargs['learning_rate']!r}")
+    for key in ("gamma", "exploration_initial_eps", "exploration_final_eps", "tau"):
+        value = number(key)
+        if value is not None and not 0.0 <= value <= 1.0:
+            raise UsageError(f"{key} must be in [0, 1], got {kwargs[key]!r}")
+    for key in ("learning_starts", "gradient_steps"):
+        value = number(key)
+        if value is not None and value < 0 and not (key == "gradient_steps" and value == -1):
+            raise UsageError(f"{key} must be >= 0, got {kwargs[key]!r}")
+    for key in ("target_update_interval", "exploration_fraction"):
+        value = number(key)
+        if value is not None and not value > 0:
+            raise UsageError(f"{key} must be > 0, got {kwargs[key]!r}")
+
+
 def replay_memory(kwargs: dict[str, Any], observation_space: gym.spaces.Space,
                   action_space: gym.spaces.Space) -> tuple[int, str]:
     """Bytes the replay buffer of these (resolved) DQN arguments will take, and its class name."""

@@ -3,6 +3,7 @@ learn, save, evaluate, plot, and write the run folder."""
 
 from __future__ import annotations
 
+import errno
 import json
 import sys
 import time
@@ -34,6 +35,8 @@ from sb3_cv_rl.training.evaluation import evaluate, grid_map
 from sb3_cv_rl.training.loading import PLAIN_FIELDS, load_model, read_run_config, read_zip_data
 from sb3_cv_rl.training.presets import Preset, resolve_preset
 
+#: OS errors that mean "the run folder cannot be written" (a full disk, a read-only place).
+WRITE_ERRORS = {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM}
 #: Evaluation episodes are seeded apart from training's, so they are fresh episodes.
 EVAL_SEED_OFFSET = 10_000
 #: The periodic evaluations that pick the best model play episodes apart from both.
@@ -175,6 +178,7 @@ def plan_run(settings: TrainSettings) -> RunPlan:
             raise UsageError("--n-envs applies to dqn only; the tabular Q-learner uses one env")
         preset = resolve_preset(algo, settings.env_id, settings.hyperparams, algorithms.learner_keys(algo))
         if algo == "dqn":
+            algorithms.check_dqn_values(preset.learner_kwargs)
             check_replay_memory(preset.learner_kwargs, probe)
         return RunPlan(
             settings, algo, preset,
@@ -312,7 +316,12 @@ def train(settings: TrainSettings, resume_dir: str | Path | None = None) -> dict
         model = restore_checkpoint(checkpoint, plan.algo, model, train_env, log, settings.device)
         folder = runs.RunFolder.reopen(checkpoint["run_dir"])
     else:
-        folder = runs.RunFolder(settings.output, settings.env_id, plan.algo, settings.seed)
+        try:
+            folder = runs.RunFolder(settings.output, settings.env_id, plan.algo, settings.seed)
+        except OSError as error:
+            train_env.close()
+            raise UsageError(f"cannot create a run folder under {settings.output}: {error.strerror or error}; "
+                             "choose a writable --output") from None
     try:
         if checkpoint is None:
             folder.write_yaml(runs.CONFIG_FILE, run_config(plan))
@@ -327,12 +336,16 @@ def train(settings: TrainSettings, resume_dir: str | Path | None = None) -> dict
             remove_checkpoint(folder.path)
         folder.write_json(runs.SUMMARY_FILE, summary)
         folder.finish()
-    except BaseException:
-        if checkpoint_folder(folder.path) is None:
-            folder.discard()
-        else:
+    except BaseException as error:
+        kept = checkpoint_folder(folder.path) is not None
+        if kept:
             print(f"\nthe run stopped; continue it from its last checkpoint with: train.py --resume {folder.path}",
                   file=sys.stderr)
+        else:
+            folder.discard()
+        if isinstance(error, OSError) and error.errno in WRITE_ERRORS:
+            raise UsageError(f"cannot write the run folder {folder.path}: {error.strerror}"
+                             + ("" if kept else "; nothing was kept")) from None
         raise
     finally:
         train_env.close()

@@ -230,12 +230,25 @@ class DrivingEnv(gym.Env):
         return observation, float(reward), terminated, truncated, info
 
     def _decode(self, action: Any) -> tuple[float, float]:
+        """(acceleration, steering command) of an action.
+
+        :raises ValueError: an action outside the action space's integers, or a continuous action
+            that is not two finite numbers, naming the value.
+        """
         c = self.config
         if c.discrete:
-            index = int(action)
             n_steer = len(c.discrete_steer)
+            n_actions = len(c.discrete_acc) * n_steer
+            values = np.asarray(action, dtype=np.float64).reshape(-1)
+            value = float(values[0]) if values.size == 1 else math.nan
+            index = int(value) if math.isfinite(value) and value == int(value) else -1
+            if not 0 <= index < n_actions:
+                raise ValueError(f"action {action!r} is not one of the {n_actions} discrete actions 0..{n_actions - 1}")
             return c.discrete_acc[index // n_steer], c.discrete_steer[index % n_steer]
-        a = np.clip(np.asarray(action, dtype=np.float64).reshape(2), -1.0, 1.0)
+        a = np.asarray(action, dtype=np.float64)
+        if a.size != 2 or not np.isfinite(a).all():
+            raise ValueError(f"action {action!r} must be two finite numbers [acceleration, steering] in [-1, 1]")
+        a = np.clip(a.reshape(2), -1.0, 1.0)
         (a_low, a_high), (s_low, s_high) = c.continuous_accel_range, c.continuous_steer_range
         return (float(a_low + (a[0] + 1) * 0.5 * (a_high - a_low)),
                 float(s_low + (a[1] + 1) * 0.5 * (s_high - s_low)))
