@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+import numbers
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -73,9 +75,16 @@ class GridWorldConfig:
             raise ValueError("layout must have exactly one start cell 'S'")
         if not any("G" in row for row in rows):
             raise ValueError("layout must have at least one goal cell 'G'")
-        if not 0.0 <= float(self.slip_probability) <= 1.0:
-            raise ValueError(f"slip_probability must be in [0, 1], got {self.slip_probability}")
+        if not _finite_number(self.slip_probability) or not 0.0 <= self.slip_probability <= 1.0:
+            raise ValueError(f"slip_probability must be a number in [0, 1], got {self.slip_probability!r}")
+        for name in ("step_reward", "goal_reward", "hole_reward"):
+            if not _finite_number(getattr(self, name)):
+                raise ValueError(f"{name} must be a finite number, got {getattr(self, name)!r}")
         self.layout = tuple(rows)
+
+
+def _finite_number(value: Any) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
 
 
 class GridWorldEnv(gym.Env):
