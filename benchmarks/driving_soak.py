@@ -21,9 +21,9 @@ import time
 import cv2
 import gymnasium as gym
 import numpy as np
+from timing import Parser, core, pin_to, positive_int
 
 import sb3_cv_rl  # noqa: F401  (registers the envs)
-from timing import Parser, core, pin_to, positive_int
 
 parser = Parser(description=__doc__.split("\n\n")[0])
 parser.add_argument("--steps", type=positive_int, default=1_000_000, help="random steps in all")
