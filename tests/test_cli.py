@@ -135,7 +135,8 @@ def test_train_dqn_on_the_driving_dict_observation_then_record(run_cli, tmp_path
     config = yaml.safe_load((run_dir / "config.yaml").read_text())
     assert config["policy"] == "MultiInputPolicy" and config["hyperparams"]["buffer_size"] == 500
     assert {"route_completion", "collision_rate", "success_rate"} <= set(summary)
-    assert 0.0 <= summary["route_completion"] <= 1.0
+    # 40 steps of 0.1 s at no more than 30 m/s cover at most 120 m of the 600 m route
+    assert 0.0 <= summary["route_completion"] <= 40 * 0.1 * 30.0 / 600.0
     result = run_cli("evaluate", str(run_dir), "--episodes", "1", "--record", "drive.gif")
     assert result.returncode == 0, result.stderr
     from PIL import Image

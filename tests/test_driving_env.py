@@ -141,7 +141,12 @@ def test_documented_info_keys_are_the_returned_ones():
     assert set(reset_info) == set(INFO_KEYS) - {"rewards"}
     assert set(info["rewards"]) == {"r_collision", "lspeed_lon", "r_fast", "r_out", "r_steer", "r_lat"}
     assert info["collision"] is False
-    assert 0.0 <= info["route_completion"] <= 1.0
+    # the share of the route driven (info clamps it to [0, 1], so check the value itself)
+    assert info["route_completion"] == pytest.approx(info["distance"] / env.config.route_length)
+    for _ in range(20):
+        *_, info = env.step(7)  # accelerate straight on
+    assert info["distance"] > 1.0
+    assert info["route_completion"] == pytest.approx(info["distance"] / env.config.route_length)
 
 
 def test_reward_is_gym_carlas_sum_of_its_terms():

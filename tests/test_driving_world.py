@@ -42,6 +42,47 @@ def test_lidar_scan_sees_a_car_parked_ahead():
     assert beams[180] * 50.0 == pytest.approx(env._network.lane_width / 2, abs=1e-6)
 
 
+def test_lidar_image_marks_a_car_parked_ahead_where_its_rays_stop():
+    from sb3_cv_rl.envs.driving.sensors import EgoWindow
+
+    env = DrivingEnv(observations=("lidar",), number_of_vehicles=1, task_mode="fixed")
+    env.reset(seed=0)
+    lane, lane_s, _ = env._route.lane_at(env._progress)
+    place_traffic_car(env, 0, lane, lane_s + 10.0)
+    image = env._observe()["lidar"]
+    config = env.config
+    window = EgoWindow(0.0, 0.0, 0.0, config.obs_range, config.d_behind, config.obs_size)
+    col, row = int(round(window.ego_col)), window.ego_row
+    # the car's rear, 10 m - half a car ahead, is up the image (forward is up), 0.5 m a pixel
+    expected_row = row - (10.0 - CAR_LENGTH / 2) / config.metres_per_pixel
+    column = image[:, col - 1:col + 2, 0].max(axis=1)  # the hits straight ahead, red channel
+    hits = np.flatnonzero(column[:int(row)])  # ahead of the ego
+    assert len(hits) > 0 and abs(hits.max() - expected_row) <= 1.5
+    # nothing is hit between the car's nose and the parked car, and the rays reach that ground
+    assert not column[int(expected_row) + 2:int(row)].any()
+    assert image[int(expected_row) + 2:int(row) - 2, col, 1].all()
+
+
+@pytest.mark.parametrize("distance", [10.0, 15.0])
+def test_dashcam_draws_a_car_ahead_at_the_pinhole_size_and_place(distance):
+    """A pinhole camera of focal length f = (S / 2) / tan(fov / 2) pixels, 1.7 m up and 0.8 m
+    ahead of the car's centre, sees the 2 m wide rear of a car z metres away f * 2 / z pixels
+    wide, its bottom edge f * 1.7 / z pixels below the image centre."""
+    size = 256
+    env = DrivingEnv(observations=("camera",), obs_size=size, number_of_vehicles=1, task_mode="fixed")
+    env.reset(seed=0)
+    lane, lane_s, _ = env._route.lane_at(env._progress)
+    place_traffic_car(env, 0, lane, lane_s - 25.0)  # behind, out of view
+    empty = env._observe()["camera"].astype(int)
+    place_traffic_car(env, 0, lane, lane_s + distance)
+    changed = (np.abs(env._observe()["camera"].astype(int) - empty).sum(axis=2) > 0)
+    rows, cols = np.nonzero(changed)
+    focal = (size / 2) / math.tan(math.radians(env.config.camera_fov) / 2)
+    z = distance - CAR_LENGTH / 2 - 0.8
+    assert cols.max() - cols.min() + 1 == pytest.approx(focal * CAR_WIDTH / z, abs=1.5)
+    assert rows.max() == pytest.approx(size / 2 - 0.5 + focal * 1.7 / z, abs=1.5)
+
+
 def test_numpy_and_pymunk_lidar_backends_agree():
     scans = []
     for backend in ("numpy", "pymunk"):
@@ -279,9 +320,51 @@ def test_traffic_step_in_plain_python_equals_the_numpy_one(monkeypatch, town):
                 env.reset()
         return np.array(states)
 
+    plain_limit = vehicles.PLAIN_PYTHON_CARS  # read before the first run patches it to 0
     numpy_states = run(0)
-    plain_states = run(vehicles.PLAIN_PYTHON_CARS)
+    plain_states = run(plain_limit)
     np.testing.assert_array_equal(plain_states, numpy_states)
+
+
+# IDM by hand, with the model's constants: a = 2 * (1 - (v/v0)^4 - (s*/gap)^2), limited to [-9, 2],
+# s* = 2 + max(0, v * (1.2 + (v - v_leader) / (2 * sqrt(2 * 3))))
+@pytest.mark.parametrize("speed, desired, gap, leader_speed, expected", [
+    (4.0, 8.0, math.inf, 0.0, 2.0 * (1 - 0.5**4)),  # free road: 1.875
+    (0.0, 8.0, math.inf, 0.0, 2.0),  # at rest, free road: full acceleration
+    (8.0, 8.0, math.inf, 0.0, 0.0),  # at the desired speed
+    (8.0, 10.0, 30.0, 8.0, 2.0 * (1 - 0.8**4 - (11.6 / 30.0) ** 2)),  # following at the same speed: 0.8818
+    (6.0, 10.0, 20.0, 2.0, 2.0 * (1 - 0.6**4 - ((2 + 6 * (1.2 + 4 / (2 * math.sqrt(6)))) / 20.0) ** 2)),
+    (10.0, 10.0, 5.0, 0.0, -9.0),  # closing fast on a stopped car: the braking limit
+])
+def test_idm_acceleration_against_hand_computed_values(speed, desired, gap, leader_speed, expected):
+    from sb3_cv_rl.envs.driving.vehicles import idm_acceleration
+
+    result = idm_acceleration(np.array([speed]), np.array([desired]), np.array([gap]), np.array([leader_speed]))
+    assert result[0] == pytest.approx(expected, abs=1e-9)
+
+
+@pytest.mark.parametrize("path", ["plain", "numpy"])
+def test_a_car_behind_a_stopped_leader_comes_to_rest_at_the_idm_minimum_gap(monkeypatch, path):
+    """At rest the IDM's wanted gap is s0 = 2 m, and a = 0 exactly there: the car stops 2 m
+    (bumper to bumper) behind whatever stands ahead, on both traffic paths."""
+    from sb3_cv_rl.envs.driving import vehicles
+    from sb3_cv_rl.envs.driving.road import grid_town
+
+    if path == "numpy":
+        monkeypatch.setattr(vehicles, "PLAIN_PYTHON_CARS", 0)
+    network = grid_town()
+    traffic = vehicles.Traffic(network, 1, mean_speed=8.0)
+    traffic.spawn(np.random.default_rng(0), [])
+    lane = int(network.road_lanes[0])
+    leader_s = network.lanes[lane].length - 20.0
+    traffic.lane[0], traffic.s[0], traffic.speed[0], traffic.desired_speed[0] = lane, 5.0, 8.0, 8.0
+    stopped = (np.array([lane]), np.array([leader_s]), np.array([0.0]), np.array([CAR_LENGTH]))
+    rng = np.random.default_rng(0)
+    for _ in range(600):  # 60 s
+        traffic.step(0.1, rng, stopped, set())
+    gap = leader_s - traffic.s[0] - CAR_LENGTH
+    assert traffic.speed[0] == pytest.approx(0.0, abs=1e-3)
+    assert gap == pytest.approx(vehicles.IDM_MIN_GAP, abs=0.05)
 
 
 def test_box_corners_are_a_car():
