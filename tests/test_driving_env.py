@@ -219,7 +219,7 @@ def test_book_env_makes_no_warnings():
 
 
 def test_unknown_key_is_rejected_with_the_valid_ones():
-    expected = r"unknown driving setting\(s\) \['number_of_cars'\].*valid keys.*number_of_vehicles"
+    expected = r"unknown driving setting\(s\) number_of_cars; valid keys: .*number_of_vehicles"
     with pytest.raises(ValueError, match=expected):
         DrivingEnv(number_of_cars=3)
     with pytest.raises(ValueError, match="number_of_cars"):

@@ -11,6 +11,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from sb3_cv_rl.keys import reject_unknown_keys
+
 # FrozenLake's action order and the (row, column) step of each action.
 LEFT, DOWN, RIGHT, UP = 0, 1, 2, 3
 ACTION_NAMES = ("left", "down", "right", "up")
@@ -51,12 +53,7 @@ class GridWorldConfig:
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> GridWorldConfig:
         """Build a config, rejecting unknown keys with a message that lists the valid ones."""
-        valid = [f.name for f in fields(cls)]
-        unknown = sorted(set(kwargs) - set(valid))
-        if unknown:
-            raise ValueError(
-                f"unknown GridWorld setting(s) {', '.join(unknown)}; valid keys: {', '.join(valid)}"
-            )
+        reject_unknown_keys(kwargs, [f.name for f in fields(cls)], "GridWorld setting")
         config = cls(**kwargs)
         config.validate()
         return config

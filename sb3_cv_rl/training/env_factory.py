@@ -12,6 +12,7 @@ from gymnasium import spaces
 
 import sb3_cv_rl  # noqa: F401  (registers the package's envs)
 from sb3_cv_rl.errors import UsageError
+from sb3_cv_rl.keys import reject_unknown_keys
 from sb3_cv_rl.training.episode_log import EpisodeLog, RecordEpisodes, RecordVecEpisodes
 
 
@@ -68,11 +69,7 @@ def check_env_kwargs(env_id: str, env_kwargs: dict[str, Any]) -> None:
     valid = accepted_env_kwargs(spec)
     if valid is None:
         return  # the env validates its own configuration (ValueError on an unknown key)
-    unknown = sorted(set(env_kwargs) - set(valid))
-    if unknown:
-        raise UsageError(
-            f"unknown --env-kwargs key(s) {', '.join(unknown)} for {env_id}; valid keys: {', '.join(valid)}"
-        )
+    reject_unknown_keys(env_kwargs, valid, "--env-kwargs key", f" for {env_id}", error=UsageError)
 
 
 def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None, render_mode: str | None = None) -> gym.Env:

@@ -9,6 +9,7 @@ from typing import Any
 import yaml
 
 from sb3_cv_rl.errors import UsageError
+from sb3_cv_rl.keys import reject_unknown_keys
 
 #: Keys of a preset that configure the run rather than the learner's constructor.
 RUN_KEYS = ("n_timesteps", "eval_episodes", "policy", "reward_scale", "double_q", "eval_every",
@@ -83,11 +84,7 @@ def resolve_preset(
     table = preset_table(algo)
     run_keys = {key for key in RUN_KEYS if key in table["default"]}  # "policy" only where there is one
     valid = sorted(set(valid_learner_keys) | run_keys)
-    unknown = sorted(set(overrides) - set(valid))
-    if unknown:
-        raise UsageError(
-            f"unknown --hyperparams key(s) {', '.join(unknown)} for {algo}; valid keys: {', '.join(valid)}"
-        )
+    reject_unknown_keys(overrides, valid, "--hyperparams key", f" for {algo}", error=UsageError)
     settings = {**table["default"], **table.get(env_id, {}), **overrides}
     settings = {key: _yaml_float(value) for key, value in settings.items()}
     n_timesteps = settings.pop("n_timesteps")

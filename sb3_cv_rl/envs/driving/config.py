@@ -13,6 +13,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from sb3_cv_rl.keys import reject_unknown_keys
+
 #: The sensors an observation Dict can hold, in the order they appear in it.
 SENSOR_NAMES = ("camera", "lidar", "birdeye", "lidar_scan", "state")
 
@@ -143,11 +145,7 @@ class DrivingConfig:
                 merged.pop(implied, None)
         merged.update(overrides)
         valid = [f.name for f in dataclasses.fields(cls)]
-        unknown = sorted(k for k in merged if k not in valid and k not in CARLA_ONLY_KEYS)
-        if unknown:
-            raise ValueError(
-                f"unknown driving setting(s) {unknown}; valid keys are: {', '.join(valid)}"
-            )
+        reject_unknown_keys(merged, valid, "driving setting", also_accepted=CARLA_ONLY_KEYS)
         ignored = sorted(k for k in merged if k in CARLA_ONLY_KEYS)
         if ignored:
             warnings.warn(
