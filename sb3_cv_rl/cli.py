@@ -78,6 +78,8 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
                         help="parallel copies of the env for DQN (DummyVecEnv, default 1)")
     parser.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"],
                         help="torch device for DQN (default auto)")
+    parser.add_argument("--threads", type=_positive_int, default=None, metavar="N",
+                        help="torch threads (default: 1 for MLPs on vectors, every core for CNNs on images)")
     parser.add_argument("--checkpoint-every", type=_non_negative_int, default=None, metavar="N",
                         help="write a checkpoint every N steps, and at least every 10 minutes "
                              "(default: the preset's checkpoint_every; 0: every 10 minutes only)")
@@ -160,6 +162,7 @@ def run_train(args: argparse.Namespace) -> int:
         device=args.device,
         progress=not args.no_progress,
         checkpoint_every=args.checkpoint_every,
+        threads=args.threads,
         replay_checkpoint=not args.no_replay_checkpoint,
     )
     summary = train(settings)

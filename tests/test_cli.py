@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -62,6 +63,8 @@ def test_train_dqn_on_vectors_and_plain_sb3_load(run_cli, tmp_path):
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["algo"] == "dqn" and summary["eval_episodes"] == 2 and summary["total_timesteps"] >= 600
     assert "success_rate" not in summary
+    # an MLP on a vector: one torch thread, chosen and recorded by train.py
+    assert yaml.safe_load((run_dir / "config.yaml").read_text())["torch_threads"] == 1
     code = (
         "import sys, gymnasium as gym\n"
         "from stable_baselines3 import DQN\n"
@@ -204,6 +207,7 @@ def test_train_pong_then_evaluate_and_record(run_cli, tmp_path):
     run_dir = only_run_dir(tmp_path / "out")
     config = yaml.safe_load((run_dir / "config.yaml").read_text())
     assert config["policy"] == "CnnPolicy" and config["hyperparams"]["target_update_interval"] == 1000
+    assert config["torch_threads"] == len(os.sched_getaffinity(0))  # a CNN: every core
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["total_timesteps"] == 300 and -21 <= summary["mean_return"] <= 21
     assert (run_dir / "learning_curve.png").is_file()

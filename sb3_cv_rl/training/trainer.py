@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import errno
 import json
+import os
 import sys
 import time
 from dataclasses import asdict, dataclass, field, fields
@@ -60,6 +61,7 @@ class TrainSettings:
     progress: bool = True
     checkpoint_every: int | None = None
     replay_checkpoint: bool = True
+    threads: int | None = None
 
 
 def check_device(device: str) -> None:
@@ -152,6 +154,18 @@ class RunPlan:
     checkpoint_every: int
     policy: str | None
     tabular_map: Any
+    threads: int = 1
+
+
+def torch_threads(requested: int | None, policy: str | None) -> int:
+    """Torch's intra-op threads for a run: as requested, else 1 for MLPs on vectors (their
+    matrices are too small to share: more threads only add overhead and make the result depend
+    on the machine's load) and every core this process may use for CNNs on images."""
+    if requested is not None:
+        return requested
+    if policy in ("CnnPolicy", "MultiInputPolicy"):
+        return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return 1
 
 
 def check_settings(settings: TrainSettings) -> None:
@@ -164,6 +178,8 @@ def check_settings(settings: TrainSettings) -> None:
         raise UsageError(f"--n-envs must be >= 1, got {settings.n_envs}")
     if settings.checkpoint_every is not None and settings.checkpoint_every < 0:
         raise UsageError(f"--checkpoint-every must be >= 0, got {settings.checkpoint_every}")
+    if settings.threads is not None and settings.threads < 1:
+        raise UsageError(f"--threads must be >= 1, got {settings.threads}")
     check_device(settings.device)
     resolve_env_id(settings.env_id)
 
@@ -180,14 +196,16 @@ def plan_run(settings: TrainSettings) -> RunPlan:
         if algo == "dqn":
             algorithms.check_dqn_values(preset.learner_kwargs)
             check_replay_memory(preset.learner_kwargs, probe)
+        policy = algorithms.policy_for(probe, preset.policy) if algo == "dqn" else None
         return RunPlan(
             settings, algo, preset,
             total_timesteps=settings.timesteps or preset.n_timesteps,
             eval_episodes=preset.eval_episodes if settings.eval_episodes is None else settings.eval_episodes,
             checkpoint_every=(preset.checkpoint_every if settings.checkpoint_every is None
                               else settings.checkpoint_every),
-            policy=algorithms.policy_for(probe, preset.policy) if algo == "dqn" else None,
+            policy=policy,
             tabular_map=grid_map(probe) if algo == "qlearning" else None,
+            threads=torch_threads(settings.threads, policy),
         )
     finally:
         probe.close()
@@ -208,6 +226,7 @@ def run_config(plan: RunPlan) -> dict[str, Any]:
         "eval_every": preset.eval_every,
         "eval_every_episodes": preset.eval_every_episodes,
         "checkpoint_every": plan.checkpoint_every,
+        "torch_threads": plan.threads,
         "hyperparams": preset.learner_kwargs,
         "hyperparams_overrides": settings.hyperparams,
         "sb3_cv_rl_version": sb3_cv_rl.__version__,
@@ -302,6 +321,9 @@ def train(settings: TrainSettings, resume_dir: str | Path | None = None) -> dict
     cv2.setNumThreads(1)
     # 1. Check everything the user gave before anything is written.
     plan = plan_run(settings)
+    import torch
+
+    torch.set_num_threads(plan.threads)
 
     # 2. Build the learner (from the checkpoint when resuming), then open the run folder.
     log = EpisodeLog()
