@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from sb3_cv_rl.envs.driving import DrivingEnv
-from sb3_cv_rl.envs.driving.road import grid_town, loop_town, random_town, wrap_angle
+from sb3_cv_rl.envs.driving.geometry import box_corners, cast_rays, point_segment_distance, wrap_angle
+from sb3_cv_rl.envs.driving.road import grid_town, loop_town, random_town
 from sb3_cv_rl.envs.driving.route import Route, heading_error
-from sb3_cv_rl.envs.driving.world import CAR_LENGTH, CAR_WIDTH, box_corners, cast_rays, point_segment_distance
+from sb3_cv_rl.envs.driving.vehicles import CAR_LENGTH, CAR_WIDTH
 
 
 def place_traffic_car(env: DrivingEnv, index: int, lane: int, s: float) -> None:

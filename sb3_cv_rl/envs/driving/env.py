@@ -16,8 +16,8 @@ from sb3_cv_rl.envs.driving.rendering import Window, map_raster, panel, walls_of
 from sb3_cv_rl.envs.driving.road import RoadNetwork, build_town
 from sb3_cv_rl.envs.driving.route import Route, heading_error
 from sb3_cv_rl.envs.driving.sensors import SENSORS, Scene, Sensor
-from sb3_cv_rl.envs.driving.vehicles import EgoVehicle, Traffic, Walkers
-from sb3_cv_rl.envs.driving.world import CAR_LENGTH, World
+from sb3_cv_rl.envs.driving.vehicles import CAR_LENGTH, EgoVehicle, Traffic, Walkers
+from sb3_cv_rl.envs.driving.world import World
 
 VEHICLE_FRONT_DISTANCE = 15.0  # [m] centre to centre, along the lane
 

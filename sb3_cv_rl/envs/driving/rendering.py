@@ -15,8 +15,8 @@ import os
 import cv2
 import numpy as np
 
+from sb3_cv_rl.envs.driving.geometry import point_segment_distance
 from sb3_cv_rl.envs.driving.road import SIDEWALK_WIDTH, RoadNetwork
-from sb3_cv_rl.envs.driving.world import point_segment_distance
 
 SHIFT = 3  # sub-pixel bits of cv2 polygon coordinates
 SCALE = 1 << SHIFT

@@ -18,15 +18,12 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from sb3_cv_rl.envs.driving.geometry import wrap_angle
+
 LANE_WIDTH = 3.5  # [m]
 SIDEWALK_WIDTH = 3.0  # [m] between the kerb and the nearest building
 ARC_STEP = 0.25  # [m] sampling of curved lanes
 CONFLICT_DISTANCE = 3.0  # [m] connectors whose centre lines come this close cannot be used at once
-
-
-def wrap_angle(angle: np.ndarray | float) -> np.ndarray | float:
-    """Wrap angles to [-pi, pi)."""
-    return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
 @dataclass

@@ -9,7 +9,8 @@ import math
 
 import numpy as np
 
-from sb3_cv_rl.envs.driving.road import RoadNetwork, wrap_angle
+from sb3_cv_rl.envs.driving.geometry import wrap_angle
+from sb3_cv_rl.envs.driving.road import RoadNetwork
 
 
 class Route:

@@ -14,6 +14,7 @@ import numpy as np
 from gymnasium import spaces
 
 from sb3_cv_rl.envs.driving.config import DrivingConfig
+from sb3_cv_rl.envs.driving.geometry import box_corners
 from sb3_cv_rl.envs.driving.rendering import (
     BIRDEYE_EGO,
     BIRDEYE_ROUTE,
@@ -29,7 +30,8 @@ from sb3_cv_rl.envs.driving.rendering import (
     Walls,
 )
 from sb3_cv_rl.envs.driving.route import Route
-from sb3_cv_rl.envs.driving.world import CAR_LENGTH, CAR_WIDTH, WALKER_RADIUS, World, box_corners
+from sb3_cv_rl.envs.driving.vehicles import CAR_LENGTH, CAR_WIDTH, WALKER_RADIUS
+from sb3_cv_rl.envs.driving.world import World
 
 _EDGES = np.array([[0, 1], [1, 2], [2, 3], [3, 0]])  # a box's edges, corner to next corner
 _BOTH_TRUE = np.frombuffer(np.ones(2, np.bool_).tobytes(), np.uint16)[0]  # two True bytes

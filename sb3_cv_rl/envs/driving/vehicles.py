@@ -15,10 +15,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sb3_cv_rl.envs.driving.geometry import box_corners
 from sb3_cv_rl.envs.driving.road import RoadNetwork
-from sb3_cv_rl.envs.driving.world import CAR_LENGTH, CAR_WIDTH, box_corners
 
 # Intelligent Driver Model parameters
+#: A car's (ego's and traffic's) outline, and a walker's.
+CAR_LENGTH, CAR_WIDTH = 4.5, 2.0  # [m]
+WALKER_RADIUS = 0.35  # [m]
 IDM_ACCELERATION = 2.0  # [m/s^2] maximum acceleration
 IDM_COMFORT_BRAKING = 3.0  # [m/s^2]
 IDM_MAX_BRAKING = 9.0  # [m/s^2] the hardest a car can brake
