@@ -40,7 +40,8 @@ for row in rows:  # an episode belongs to the bin in which it ended
     bins.setdefault(-(-int(row["timesteps"]) // args.bin), []).append(row)
 for index, members in bins.items():
     mean = sum(row["return"] for row in members) / len(members)
-    print(f"{index * args.bin:>12,}  {len(members):>8}  {mean:>11.2f}  {members[-1]['wall_time_s'] / 60:>8.1f}")
+    edge = min(index * args.bin, int(rows[-1]["timesteps"]))  # the last row ends where the run is
+    print(f"{edge:>12,}  {len(members):>8}  {mean:>11.2f}  {members[-1]['wall_time_s'] / 60:>8.1f}")
 
 print(f"\n{'score':>6}  {'reached at step':>15}  {'wall min':>8}   (mean of {args.window} training episodes)")
 for score in args.scores:

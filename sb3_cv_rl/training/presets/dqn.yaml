@@ -38,8 +38,11 @@ default:
 CartPole-v1:
   # rl-zoo3's preset with two changes that keep the last policy from collapsing (measured
   # in benchmarks/cartpole.py): the learning rate falls linearly from 1e-3 to 0, and
-  # batches are twice as large.
+  # batches are twice as large. The last policy can still end below the best one (seed 0
+  # ends at 347 where it passed 500), so the best of five periodic evaluations is kept.
   n_timesteps: 50000
+  eval_every: 10000
+  eval_every_episodes: 10
   policy: MlpPolicy
   learning_rate: "linear:0.001"
   batch_size: 128
