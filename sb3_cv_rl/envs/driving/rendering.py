@@ -320,8 +320,8 @@ class Dashcam:
             *self._numerators(fx, fy, rx, ry, xc, zc))
         culled = faces @ self._cull
         tests = culled > 0.0
-        passed = tests[:, :8] | tests[:, 8:16]  # (F, 8) bools: one byte each, a uint64 a face
-        keep = (passed.view(np.uint64)[:, 0] == _ALL_TRUE).nonzero()[0]
+        passed = tests[:, :8] | tests[:, 8:16]  # (F, 8): each test passed by one end or the other
+        keep = passed.all(axis=1).nonzero()[0]
         if len(keep) == 0:
             return
         culled, faces = culled.take(keep, axis=0), faces.take(keep, axis=0)
@@ -402,7 +402,6 @@ class Dashcam:
 
 
 _MOVER_SHADE = np.array([1.0, 0.75, 0.9, 0.75])  # front, right side, back, left side
-_ALL_TRUE = np.frombuffer(np.ones(8, np.bool_).tobytes(), np.uint64)[0]  # eight True bytes
 _QUAD_ENDS = np.array([0, 1, 1, 0])  # which end of a face each corner of its quad is at
 _QUAD_TOP = np.array([0.0, 0.0, 1.0, 1.0])  # which corners are at the face's top
 _QUAD_DEPTHS = 18 + _QUAD_ENDS.repeat(2)  # the culled column of the depth of each quad number

@@ -34,7 +34,6 @@ from sb3_cv_rl.envs.driving.vehicles import CAR_LENGTH, CAR_WIDTH, WALKER_RADIUS
 from sb3_cv_rl.envs.driving.world import World
 
 _EDGES = np.array([[0, 1], [1, 2], [2, 3], [3, 0]])  # a box's edges, corner to next corner
-_BOTH_TRUE = np.frombuffer(np.ones(2, np.bool_).tobytes(), np.uint16)[0]  # two True bytes
 
 VEHICLE_HEIGHT = 1.5  # [m]
 WALKER_HEIGHT = 1.8  # [m]
@@ -239,8 +238,8 @@ class LidarSensor(ImageSensor):
             image = cv2.bitwise_and(lidar, lidar, mask=seen)
         # hit pixels (col, row)
         cr = (ends.take(hit.nonzero()[0], axis=0) * (1.0 / SCALE)).round().astype(np.int64)
-        inside = cr.view(np.uint64) < size  # negative coordinates wrap to huge ones
-        cr = cr.take((inside.view(np.uint16)[:, 0] == _BOTH_TRUE).nonzero()[0], axis=0)  # both in
+        inside = ((cr >= 0) & (cr < size)).all(axis=1)  # column and row both in the image
+        cr = cr.take(inside.nonzero()[0], axis=0)
         if self._dot is None:
             image[cr[:, 1], cr[:, 0], 0] = 255
         else:
