@@ -38,8 +38,8 @@ default:
 CartPole-v1:
   # rl-zoo3's preset with two changes that keep the last policy from collapsing (measured
   # in benchmarks/cartpole.py): the learning rate falls linearly from 1e-3 to 0, and
-  # batches are twice as large. The last policy can still end below the best one (seed 0
-  # ends at 347 where it passed 500), so the best of five periodic evaluations is kept.
+  # batches are twice as large. Some seeds still end below 475 (seed 0: 347 at 50,000
+  # steps), so the best of five periodic evaluations is kept and evaluated.
   n_timesteps: 50000
   eval_every: 10000
   eval_every_episodes: 10
