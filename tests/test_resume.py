@@ -184,3 +184,14 @@ def test_replay_buffers_round_trip_through_a_checkpoint(tmp_path, kind):
             assert all(np.array_equal(a[key].numpy(), b[key].numpy()) for key in a)
         else:
             assert np.array_equal(a.numpy(), b.numpy())
+
+
+def test_a_run_writes_no_checkpoint_at_its_last_step(tmp_path):
+    process = start_run(tmp_path, "--env", "CartPole-v1", "--timesteps", "3000", "--checkpoint-every", "1500",
+                        "--eval-episodes", "1", "--hyperparams", "learning_starts=500", "train_freq=4",
+                        "gradient_steps=1")
+    _, stderr = process.communicate(timeout=300)
+    assert process.returncode == 0, stderr
+    written = [line for line in stderr.splitlines() if line.startswith("checkpoint at")]
+    assert written == ["checkpoint at 1500 steps"]  # not at 3000, where the run completes
+    assert not (only_folder(tmp_path / "out") / "checkpoint").exists()

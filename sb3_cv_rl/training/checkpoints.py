@@ -154,7 +154,8 @@ def read_progress(folder: Path) -> list[dict[str, float]]:
 
 class SaveCheckpoints(BaseCallback):
     """Writes a checkpoint every ``every`` steps and whenever :data:`CHECKPOINT_MINUTES` of wall
-    time have passed since the last one.
+    time have passed since the last one, except at the run's last step (``total_timesteps``),
+    where the completed run needs none.
 
     :param run_path: the run folder (its partial folder while it trains).
     :param log: the run's episode log; its clock (which a resumed run continues) gives the
@@ -162,8 +163,9 @@ class SaveCheckpoints(BaseCallback):
     """
 
     def __init__(self, run_path: Path, algo: str, log: EpisodeLog, every: int, replay_buffer: bool,
-                 keep_best: Any | None = None) -> None:
+                 keep_best: Any | None = None, total_timesteps: int | None = None) -> None:
         super().__init__()
+        self.total_timesteps = total_timesteps
         self.run_path, self.algo, self.log = run_path, algo, log
         self.every, self.replay_buffer, self.keep_best = every, replay_buffer, keep_best
         self.last_time = time.perf_counter()
@@ -176,6 +178,8 @@ class SaveCheckpoints(BaseCallback):
     def _on_step(self) -> bool:
         if self.last_step is None:
             self.last_step = self.num_timesteps
+        if self.total_timesteps is not None and self.num_timesteps >= self.total_timesteps:
+            return True
         due = self.every > 0 and self.num_timesteps - self.last_step >= self.every
         if due or time.perf_counter() - self.last_time >= CHECKPOINT_MINUTES * 60:
             self.save()
@@ -193,13 +197,17 @@ class TabularCheckpoints:
     """:class:`SaveCheckpoints` for the Q-learner, whose ``learn`` calls ``callback(locals,
     globals)`` after each step."""
 
-    def __init__(self, learner: Any, run_path: Path, log: EpisodeLog, every: int) -> None:
+    def __init__(self, learner: Any, run_path: Path, log: EpisodeLog, every: int,
+                 total_timesteps: int | None = None) -> None:
         self.learner, self.run_path, self.log, self.every = learner, run_path, log, every
+        self.total_timesteps = total_timesteps
         self.last_time = time.perf_counter()
         self.last_step = learner.num_timesteps
 
     def __call__(self, local_vars: dict[str, Any], global_vars: dict[str, Any]) -> bool:
         steps = self.learner.num_timesteps
+        if self.total_timesteps is not None and steps >= self.total_timesteps:
+            return True
         due = self.every > 0 and steps - self.last_step >= self.every
         if due or time.perf_counter() - self.last_time >= CHECKPOINT_MINUTES * 60:
             write_checkpoint(self.run_path, "qlearning", self.learner, self.log, self.log.elapsed(),

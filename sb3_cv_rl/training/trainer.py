@@ -249,11 +249,11 @@ def learn(plan: RunPlan, model: Any, folder: runs.RunFolder, log: EpisodeLog,
             if keep_best is not None and checkpoint is not None:
                 restore_best_model_keeper(keep_best, checkpoint["state"], callback, done_before)
             callback.callbacks.append(SaveCheckpoints(folder.path, algo, log, plan.checkpoint_every,
-                                                      settings.replay_checkpoint, keep_best))
+                                                      settings.replay_checkpoint, keep_best, plan.total_timesteps))
             model.learn(total_timesteps=plan.total_timesteps - done_before, progress_bar=settings.progress,
                         callback=callback, reset_num_timesteps=checkpoint is None)
         else:
-            saver = TabularCheckpoints(model, folder.path, log, plan.checkpoint_every)
+            saver = TabularCheckpoints(model, folder.path, log, plan.checkpoint_every, plan.total_timesteps)
             model.learn(total_timesteps=plan.total_timesteps - done_before, progress_bar=settings.progress,
                         callback=saver, reset_num_timesteps=checkpoint is None)
     except KeyboardInterrupt:
