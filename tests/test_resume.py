@@ -173,6 +173,12 @@ def test_replay_buffers_round_trip_through_a_checkpoint(tmp_path, kind):
     restored = make()
     load_replay_buffer(restored, tmp_path / "buffer.npz")
     assert restored.pos == buffer.pos and restored.full is buffer.full is True
+    if buffer.optimize_memory_usage:
+        # the last transition's next observation is the slot a resumed run overwrites first:
+        # the restored buffer ends that transition instead of bootstrapping from it
+        last = buffer.pos - 1
+        assert restored.dones[last].all() and not restored.timeouts[last].any()
+        buffer.dones[last], buffer.timeouts[last] = 1.0, 0.0
     np.random.seed(3)
     first = buffer.sample(16)
     np.random.seed(3)

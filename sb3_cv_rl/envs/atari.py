@@ -161,7 +161,8 @@ class AtariVecEnvAdapter(VecEnv):
         seeds = None
         if any(seed is not None for seed in self._seeds):
             # ale-py takes one seed per env; an env without one gets -1 (random)
-            seeds = np.array([-1 if seed is None else seed for seed in self._seeds], dtype=np.int64)
+            # ale-py takes seeds below 2**31 (SB3 draws them up to 2**32)
+            seeds = np.array([-1 if seed is None else seed % 2**31 for seed in self._seeds], dtype=np.int64)
         observations, infos = self.vector_env.reset(seed=seeds)
         self.reset_infos = self._split_infos(infos)
         self._reset_seeds()

@@ -163,12 +163,15 @@ class QLearner:
         self,
         total_timesteps: int,
         callback: StepCallback | None = None,
+        callback_every: int = 1,
         progress_bar: bool = False,
         reset_num_timesteps: bool = True,
     ) -> QLearner:
         """Run ε-greedy Q-learning for ``total_timesteps`` environment steps.
 
         :param total_timesteps: number of env steps.
+        :param callback_every: call ``callback`` after every this many steps only (syncing
+            the table for it costs more than a tabular step).
         :param callback: called as ``callback(locals(), globals())`` after each step;
             returning False stops training early.
         :param progress_bar: show a tqdm progress bar.
@@ -245,7 +248,7 @@ class QLearner:
                         f"step {step + 1}/{total_timesteps}  episodes {episode}  "
                         f"eps {epsilon:.3f}  {time.perf_counter() - start:.1f}s"
                     )
-                if callback is not None:
+                if callback is not None and (step + 1) % callback_every == 0:
                     sync_tables()
                     if callback(locals(), globals()) is False:
                         break

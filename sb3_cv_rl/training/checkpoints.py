@@ -79,6 +79,13 @@ def load_replay_buffer(buffer: Any, path: Path) -> None:
             elif isinstance(value, np.ndarray) and name in data:
                 saved = data[name]
                 value[:len(saved)] = saved
+        if getattr(buffer, "optimize_memory_usage", False) and (buffer.pos > 0 or buffer.full):
+            # the next observation of the last transition would be read from slot ``pos``,
+            # which the resumed run's first (reset) observation overwrites: end that
+            # transition there instead of bootstrapping from an unrelated state
+            last = (buffer.pos - 1) % buffer.buffer_size
+            buffer.dones[last] = 1.0
+            buffer.timeouts[last] = 0.0
         if "final.index" in data:
             keys = list(buffer.observations)
             finals = {key: data[f"final.{key}"] for key in keys}
@@ -97,19 +104,26 @@ def write_checkpoint(run_path: Path, algo: str, model: Any, log: EpisodeLog, wal
     staging = run_path / f".{CHECKPOINT_DIR}.tmp-{os.getpid()}"
     shutil.rmtree(staging, ignore_errors=True)
     staging.mkdir()
-    algorithms.save_learner(algo, model, staging)
-    if replay_buffer and getattr(model, "replay_buffer", None) is not None:
-        save_replay_buffer(model.replay_buffer, staging / BUFFER_FILE)
-    log.save(staging / PROGRESS_FILE)
-    state: dict[str, Any] = {"step": int(model.num_timesteps), "wall_time_s": round(wall_time_s, 3),
-                             "episodes": len(log.rows), "replay_buffer": (staging / BUFFER_FILE).is_file()}
-    if keep_best is not None:
-        state["best_model"] = {"best_return": keep_best.best_return, "best_step": keep_best.best_step,
-                               "history": keep_best.history}
-    write_text_atomic(staging / STATE_FILE, json.dumps(state, indent=2) + "\n")
+    try:
+        algorithms.save_learner(algo, model, staging)
+        if replay_buffer and getattr(model, "replay_buffer", None) is not None:
+            save_replay_buffer(model.replay_buffer, staging / BUFFER_FILE)
+        log.save(staging / PROGRESS_FILE)
+        best = run_path / algorithms.BEST_MODEL_FILE  # the best model of this timeline
+        if best.is_file():
+            shutil.copy2(best, staging / algorithms.BEST_MODEL_FILE)
+        state: dict[str, Any] = {"step": int(model.num_timesteps), "wall_time_s": round(wall_time_s, 3),
+                                 "episodes": len(log.rows), "replay_buffer": (staging / BUFFER_FILE).is_file()}
+        if keep_best is not None:
+            state["best_model"] = {"best_return": keep_best.best_return, "best_step": keep_best.best_step,
+                                   "history": keep_best.history}
+        write_text_atomic(staging / STATE_FILE, json.dumps(state, indent=2) + "\n")
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
     previous = run_path / f".{CHECKPOINT_DIR}.old"
-    shutil.rmtree(previous, ignore_errors=True)
-    if target.exists():
+    if target.exists():  # else the previous complete checkpoint is .old: keep it until the swap
+        shutil.rmtree(previous, ignore_errors=True)
         os.replace(target, previous)
     os.replace(staging, target)
     shutil.rmtree(previous, ignore_errors=True)
@@ -186,9 +200,14 @@ class SaveCheckpoints(BaseCallback):
         return True
 
     def save(self) -> None:
-        write_checkpoint(self.run_path, self.algo, self.model, self.log, self.log.elapsed(), self.replay_buffer,
-                         self.keep_best)
         self.last_step, self.last_time = self.num_timesteps, time.perf_counter()
+        try:
+            write_checkpoint(self.run_path, self.algo, self.model, self.log, self.log.elapsed(),
+                             self.replay_buffer, self.keep_best)
+        except OSError as error:  # a checkpoint is insurance: a full disk must not end the run
+            print(f"checkpoint at {self.num_timesteps} steps failed ({error.strerror or error}); "
+                  "training goes on", file=sys.stderr, flush=True)
+            return
         self.written += 1
         print(f"checkpoint at {self.num_timesteps} steps", file=sys.stderr, flush=True)
 
@@ -210,14 +229,20 @@ class TabularCheckpoints:
             return True
         due = self.every > 0 and steps - self.last_step >= self.every
         if due or time.perf_counter() - self.last_time >= CHECKPOINT_MINUTES * 60:
-            write_checkpoint(self.run_path, "qlearning", self.learner, self.log, self.log.elapsed(),
-                             replay_buffer=False)
             self.last_step, self.last_time = steps, time.perf_counter()
+            try:
+                write_checkpoint(self.run_path, "qlearning", self.learner, self.log, self.log.elapsed(),
+                                 replay_buffer=False)
+            except OSError as error:
+                print(f"checkpoint at {steps} steps failed ({error.strerror or error}); training goes on",
+                      file=sys.stderr, flush=True)
+                return True
             print(f"checkpoint at {steps} steps", file=sys.stderr, flush=True)
         return True
 
 
 def remove_checkpoint(run_path: Path) -> None:
     """A completed run needs no checkpoint (its replay buffer can take gigabytes)."""
-    for name in (CHECKPOINT_DIR, f".{CHECKPOINT_DIR}.old"):
-        shutil.rmtree(run_path / name, ignore_errors=True)
+    for folder in [run_path / CHECKPOINT_DIR, run_path / f".{CHECKPOINT_DIR}.old",
+                   *run_path.glob(f".{CHECKPOINT_DIR}.tmp-*")]:
+        shutil.rmtree(folder, ignore_errors=True)

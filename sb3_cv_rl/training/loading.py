@@ -26,7 +26,7 @@ from sb3_cv_rl.training import algorithms, runs
 #: What SB3 writes for a field that only unpickling can read.
 PICKLED = ":serialized:"
 #: Plain JSON fields of an SB3 zip that are copied onto the rebuilt learner.
-PLAIN_FIELDS = ("num_timesteps", "_total_timesteps", "_n_updates", "_episode_num", "exploration_rate",
+PLAIN_FIELDS = ("num_timesteps", "_total_timesteps", "_n_updates", "_n_calls", "_episode_num", "exploration_rate",
                 "_current_progress_remaining")
 TRUST_HINT = "pass --trust-pickle (trust_pickle=True in Python) only if you trust the file"
 

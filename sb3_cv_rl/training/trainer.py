@@ -6,6 +6,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import shutil
 import sys
 import time
 from dataclasses import asdict, dataclass, field, fields
@@ -184,15 +185,28 @@ def check_settings(settings: TrainSettings) -> None:
     resolve_env_id(settings.env_id)
 
 
-def plan_run(settings: TrainSettings) -> RunPlan:
-    """Choose the learner and resolve its preset; check that the replay buffer fits."""
+def recorded_preset(config: dict[str, Any]) -> Preset:
+    """The preset a run was made with, as its ``config.yaml`` recorded it (a resumed run keeps
+    its own settings even when the preset file has changed since)."""
+    return Preset(config["algo"], config["env_id"], int(config["total_timesteps"]), int(config["eval_episodes"]),
+                  config.get("policy"), float(config.get("reward_scale", 1.0)), bool(config.get("double_q", False)),
+                  int(config.get("eval_every", 0)), int(config.get("eval_every_episodes", 10)),
+                  dict(config.get("hyperparams") or {}), checkpoint_every=int(config.get("checkpoint_every", 0)))
+
+
+def plan_run(settings: TrainSettings, recorded: dict[str, Any] | None = None) -> RunPlan:
+    """Choose the learner and resolve its preset (``recorded``: a resumed run's config.yaml,
+    whose settings are used as they are); check that the replay buffer fits."""
     check_settings(settings)
     probe = make_env(settings.env_id, settings.env_kwargs)
     try:
         algo = algorithms.choose_algo(settings.algo, probe, settings.env_id)
         if algo == "qlearning" and settings.n_envs != 1:
             raise UsageError("--n-envs applies to dqn only; the tabular Q-learner uses one env")
-        preset = resolve_preset(algo, settings.env_id, settings.hyperparams, algorithms.learner_keys(algo))
+        if recorded is not None:
+            preset = recorded_preset(recorded)
+        else:
+            preset = resolve_preset(algo, settings.env_id, settings.hyperparams, algorithms.learner_keys(algo))
         if algo == "dqn":
             algorithms.check_dqn_values(preset.learner_kwargs)
             check_replay_memory(preset.learner_kwargs, probe)
@@ -255,7 +269,7 @@ def learn(plan: RunPlan, model: Any, folder: runs.RunFolder, log: EpisodeLog,
         else:
             saver = TabularCheckpoints(model, folder.path, log, plan.checkpoint_every, plan.total_timesteps)
             model.learn(total_timesteps=plan.total_timesteps - done_before, progress_bar=settings.progress,
-                        callback=saver, reset_num_timesteps=checkpoint is None)
+                        callback=saver, callback_every=1000, reset_num_timesteps=checkpoint is None)
     except KeyboardInterrupt:
         interrupted = True
         print("\ninterrupted: saving the model trained so far", file=sys.stderr)
@@ -320,7 +334,7 @@ def train(settings: TrainSettings, resume_dir: str | Path | None = None) -> dict
     # driving world); leave the cores to the simulation and torch.
     cv2.setNumThreads(1)
     # 1. Check everything the user gave before anything is written.
-    plan = plan_run(settings)
+    plan = plan_run(settings, checkpoint["config"] if checkpoint is not None else None)
     import torch
 
     torch.set_num_threads(plan.threads)
@@ -354,18 +368,23 @@ def train(settings: TrainSettings, resume_dir: str | Path | None = None) -> dict
         if checkpoint is not None:
             summary["resumed_from_step"] = int(checkpoint["state"]["step"])
         summary["run_dir"] = str(folder.final_path)
-        if not interrupted:
-            remove_checkpoint(folder.path)
         folder.write_json(runs.SUMMARY_FILE, summary)
         folder.finish()
+        if not interrupted:
+            remove_checkpoint(folder.path)
     except BaseException as error:
+        write_error = isinstance(error, OSError) and error.errno in WRITE_ERRORS
         kept = checkpoint_folder(folder.path) is not None
         if kept:
             print(f"\nthe run stopped; continue it from its last checkpoint with: train.py --resume {folder.path}",
                   file=sys.stderr)
+        elif not write_error and folder.file(algorithms.MODEL_FILES[plan.algo]).is_file():
+            # e.g. a second Ctrl-C while the first one's model was being saved: keep that model
+            print(f"\nthe run stopped; its model so far is in {folder.path}", file=sys.stderr)
+            kept = True
         else:
             folder.discard()
-        if isinstance(error, OSError) and error.errno in WRITE_ERRORS:
+        if isinstance(error, OSError) and write_error:
             raise UsageError(f"cannot write the run folder {folder.path}: {error.strerror}"
                              + ("" if kept else "; nothing was kept")) from None
         raise
@@ -379,6 +398,9 @@ def resume_settings(run_dir: Path, progress: bool) -> tuple[TrainSettings, dict[
 
     :raises UsageError: no such run, a run that completed, or one without a checkpoint.
     """
+    hidden = run_dir.parent / f".{run_dir.name}.partial"
+    if not run_dir.is_dir() and hidden.is_dir():  # a resume of this folder was killed
+        run_dir = hidden
     if not run_dir.is_dir():
         raise UsageError(f"--resume {run_dir}: no such folder; pass a run folder written by train.py")
     summary_path = run_dir / runs.SUMMARY_FILE
@@ -418,6 +440,13 @@ def restore_checkpoint(checkpoint: dict[str, Any], algo: str, model: Any, train_
                 setattr(model, name, data[name])
         if state.get("replay_buffer") and (folder / BUFFER_FILE).is_file():
             load_replay_buffer(model.replay_buffer, folder / BUFFER_FILE)
+        else:  # an empty buffer: fill it again before learning from it
+            model.learning_starts = int(state["step"]) + int(model.learning_starts)
+    best = checkpoint["run_dir"] / algorithms.BEST_MODEL_FILE
+    if (folder / algorithms.BEST_MODEL_FILE).is_file():  # the best model as of the checkpoint
+        shutil.copy2(folder / algorithms.BEST_MODEL_FILE, best)
+    else:
+        best.unlink(missing_ok=True)
     model.num_timesteps = int(state["step"])
     log.rows = read_progress(folder)
     log.timesteps = int(state["step"])
