@@ -142,9 +142,15 @@ def run_train(args: argparse.Namespace) -> int:
     from sb3_cv_rl.training.trainer import TrainSettings, summary_line, train
 
     if args.resume is not None:
-        if args.env is not None:
-            raise UsageError("--resume continues a run with the settings of its config.yaml; give it without --env")
-        summary = train(TrainSettings(env_id="", progress=not args.no_progress), resume_dir=args.resume)
+        given = [flag for flag, value in (("--env", args.env), ("--timesteps", args.timesteps),
+                                          ("--hyperparams", args.hyperparams), ("--env-kwargs", args.env_kwargs),
+                                          ("--eval-episodes", args.eval_episodes),
+                                          ("--checkpoint-every", args.checkpoint_every)) if value]
+        if given:
+            raise UsageError(f"--resume continues a run with the settings of its config.yaml; give it without "
+                             f"{', '.join(given)} (only --device, --threads and --no-progress apply)")
+        summary = train(TrainSettings(env_id="", progress=not args.no_progress, device=args.device,
+                                      threads=args.threads), resume_dir=args.resume)
         print(summary_line(summary))
         return 0
     if args.env is None:

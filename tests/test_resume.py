@@ -201,3 +201,10 @@ def test_a_run_writes_no_checkpoint_at_its_last_step(tmp_path):
     written = [line for line in stderr.splitlines() if line.startswith("checkpoint at")]
     assert written == ["checkpoint at 1500 steps"]  # not at 3000, where the run completes
     assert not (only_folder(tmp_path / "out") / "checkpoint").exists()
+
+
+def test_resume_refuses_flags_that_would_change_the_run(tmp_path):
+    result = subprocess.run([sys.executable, str(REPO_ROOT / "train.py"), "--resume", str(tmp_path), "--timesteps",
+                             "5000"], cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2
+    assert "give it without --timesteps (only --device, --threads and --no-progress apply)" in result.stderr

@@ -324,12 +324,14 @@ def train(settings: TrainSettings, resume_dir: str | Path | None = None) -> dict
 
     :param resume_dir: continue this run folder (or its ``.partial`` folder) from its last
         checkpoint up to its total steps, with the settings of its ``config.yaml``
-        (``settings`` then only gives ``progress``); see :func:`resume_settings`.
+        (``settings`` then only gives ``progress``, ``device`` and ``threads``); see
+        :func:`resume_settings`.
     :raises UsageError: for any setting the user can fix; nothing is written then.
     """
     checkpoint: dict[str, Any] | None = None
     if resume_dir is not None:
-        settings, checkpoint = resume_settings(Path(resume_dir), settings.progress)
+        settings, checkpoint = resume_settings(Path(resume_dir), settings.progress, settings.device,
+                                               settings.threads)
     # OpenCV's worker threads only add overhead on small sensor images (measured on the
     # driving world); leave the cores to the simulation and torch.
     cv2.setNumThreads(1)
@@ -393,8 +395,10 @@ def train(settings: TrainSettings, resume_dir: str | Path | None = None) -> dict
     return summary
 
 
-def resume_settings(run_dir: Path, progress: bool) -> tuple[TrainSettings, dict[str, Any]]:
-    """The settings of the run in ``run_dir`` (its ``config.yaml``) and its last checkpoint.
+def resume_settings(run_dir: Path, progress: bool, device: str = "auto",
+                    threads: int | None = None) -> tuple[TrainSettings, dict[str, Any]]:
+    """The settings of the run in ``run_dir`` (its ``config.yaml``; the torch device and threads
+    as given now, since the machine may be another) and its last checkpoint.
 
     :raises UsageError: no such run, a run that completed, or one without a checkpoint.
     """
@@ -420,6 +424,7 @@ def resume_settings(run_dir: Path, progress: bool) -> tuple[TrainSettings, dict[
     settings = TrainSettings(**{key: value for key, value in config.items() if key in names and key != "progress"},
                              progress=progress)
     settings.timesteps = int(config.get("total_timesteps") or settings.timesteps or 0) or None
+    settings.device, settings.threads = device, threads
     return settings, {"run_dir": run_dir, "folder": folder, "state": read_state(folder), "config": config}
 
 
