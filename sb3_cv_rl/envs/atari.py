@@ -57,7 +57,7 @@ class BookPreprocessing(gym.ObservationWrapper):
 
     def observation(self, observation: np.ndarray) -> np.ndarray:
         field = observation[self.rows][::2, ::2]
-        # per colour plane: 8x faster than reducing over the last axis (docs/performance.md)
+        # per colour plane, faster than reducing over the last axis (docs/performance.md)
         red, green, blue = field[..., 0], field[..., 1], field[..., 2]
         grey = np.maximum((red.astype(np.uint16) + green + blue) // 3, 1).astype(np.uint8)
         background_red, background_green, background_blue = self.background

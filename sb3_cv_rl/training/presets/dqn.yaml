@@ -125,7 +125,7 @@ sb3_cv_rl/Pong-v0:
   replay_buffer_kwargs:
     handle_timeout_termination: false
   # torch's fused Adam: one kernel for all parameters instead of a few per tensor, a shorter
-  # gradient step on a CPU (measured in docs/performance.md)
+  # gradient step on a CPU (docs/performance.md)
   policy_kwargs:
     optimizer_kwargs:
       fused: true
