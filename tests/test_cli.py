@@ -230,3 +230,15 @@ def test_train_pong_on_the_native_vector_env(run_cli, tmp_path):
     # two envs of random-ish play: each loses a game in about 800 steps
     assert len(rows) >= 2 and all(-21 <= float(row.split(",")[2]) <= -15 for row in rows)
     assert json.loads((run_dir / "summary.json").read_text())["total_timesteps"] == 2000
+
+
+def test_the_shipped_pong_agent_beats_a_random_player(run_cli):
+    result = run_cli("evaluate", str(REPO_ROOT / "trained" / "sb3_cv_rl-Pong-v0"), "--episodes", "1",
+                     "--no-progress")
+    assert result.returncode == 0, result.stderr
+    figures = json.loads("\n".join(result.stdout.strip().splitlines()[:-1]))
+    assert figures["model"].endswith("best_model.zip")
+    # the run's first evaluation game: lost 14-21 (random play loses 0-21 or 1-21)
+    assert figures["mean_return"] > -15
+    for name in ("best_model.zip", "model.zip"):
+        assert (REPO_ROOT / "trained" / "sb3_cv_rl-Pong-v0" / name).stat().st_size < 20e6

@@ -132,7 +132,7 @@ def test_the_cli_names_both_spaces_and_exits_2(run_cli, tmp_path):
     assert "observation space" in result.stderr and "MountainCar-v0 has Box" in result.stderr
 
 
-@pytest.mark.parametrize("name", ["sb3_cv_rl-Driving-v0"])
+@pytest.mark.parametrize("name", ["sb3_cv_rl-Driving-v0", "sb3_cv_rl-Pong-v0"])
 def test_shipped_agents_load_without_any_unpickling(monkeypatch, name):
     import cloudpickle
 
