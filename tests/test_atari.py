@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -120,8 +122,14 @@ def test_check_env_and_a_few_hundred_dqn_steps(preprocessing):
     from stable_baselines3.common.env_checker import check_env
 
     env = gym.make("sb3_cv_rl/Pong-v0", preprocessing=preprocessing)
-    gym_check_env(env, skip_render_check=True)
-    check_env(env, warn=False)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        # the checkers see the wrappers themselves (env.unwrapped is ALE's own env, which
+        # tests/test_registration.py checks); Gymnasium notes that they are wrappers
+        warnings.filterwarnings("ignore", message=".*is different from the unwrapped version")
+        gym_check_env(env, skip_render_check=True)
+        check_env(env, warn=True)
+    assert [str(w.message) for w in caught if not issubclass(w.category, DeprecationWarning)] == []
     model = DQN("CnnPolicy", env, buffer_size=500, learning_starts=100, train_freq=4, seed=0,
                 optimize_memory_usage=True, replay_buffer_kwargs=dict(handle_timeout_termination=False))
     model.learn(300)
