@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -108,9 +109,17 @@ def test_a_killed_q_learner_resumes_to_its_total_steps(tmp_path):
     partial = only_folder(tmp_path / "out")
     state = json.loads((partial / "checkpoint" / "checkpoint.json").read_text())
     assert 200_000 <= state["step"] < 300_000 and (partial / "checkpoint" / "qtable.npz").is_file()
+    twin = partial.parent / partial.name.replace(".partial", "-twin.partial")
+    shutil.copytree(partial, twin)
     result = resume(tmp_path, partial)
     assert result.returncode == 0, result.stderr
-    check_completed(only_folder(tmp_path / "out"), 600_000, state["step"], state["episodes"])
+    run_dir = partial.parent / partial.name[1:-len(".partial")]
+    # the same checkpoint resumed again gives the same run: the resumed env and learner are seeded
+    assert resume(tmp_path, twin).returncode == 0
+    check_completed(run_dir, 600_000, state["step"], state["episodes"])
+    twin_dir = twin.parent / twin.name[1:-len(".partial")]
+    with np.load(run_dir / "qtable.npz") as first, np.load(twin_dir / "qtable.npz") as second:
+        assert np.array_equal(first["q_table"], second["q_table"])
 
 
 def test_without_the_replay_buffer_a_checkpoint_has_none(tmp_path):

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import cv2
+import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EveryNTimesteps
 
 import sb3_cv_rl
@@ -258,6 +259,8 @@ def learn(plan: RunPlan, model: Any, folder: runs.RunFolder, log: EpisodeLog,
     keep_best: KeepBestModel | None = None
     interrupted = False
     try:
+        if plan.total_timesteps - done_before <= 0:  # a checkpoint at the last step: nothing to learn
+            return interrupted, keep_best, log.elapsed()
         if algo == "dqn":
             callback, keep_best = dqn_callbacks(settings, plan.preset, folder, log, plan.total_timesteps)
             if keep_best is not None and checkpoint is not None:
@@ -437,6 +440,11 @@ def restore_checkpoint(checkpoint: dict[str, Any], algo: str, model: Any, train_
         from sb3_cv_rl.tabular import QLearner
 
         model = QLearner.load(folder / algorithms.MODEL_FILES[algo], env=train_env)
+        # a fresh process: seed the env and the learner from the run's seed and the step, so
+        # that resuming the same checkpoint twice gives the same run
+        resumed_seed = int(model.seed or 0) + int(state["step"])
+        model.rng = np.random.default_rng(resumed_seed)
+        train_env.reset(seed=resumed_seed)
     else:
         model.set_parameters(str(folder / algorithms.MODEL_FILES[algo]), exact_match=True, device=device)
         data = read_zip_data(folder / algorithms.MODEL_FILES[algo])
