@@ -179,15 +179,21 @@ def test_train_dqn_on_the_driving_world_logs_route_and_collisions(run_cli, tmp_p
     assert model.replay_buffer_class is LeanDictReplayBuffer
 
 
-def test_the_shipped_driving_agent_loads_and_drives(run_cli):
-    result = run_cli("evaluate", str(REPO_ROOT / "trained" / "sb3_cv_rl-Driving-v0"), "--episodes", "1",
-                     "--no-progress")
+def evaluate_shipped(run_cli, name: str) -> tuple[dict, str]:
+    """``sb3-cv-rl evaluate trained/NAME --episodes 1``: its JSON figures and its last line."""
+    result = run_cli("evaluate", str(REPO_ROOT / "trained" / name), "--episodes", "1", "--no-progress")
     assert result.returncode == 0, result.stderr
-    figures = json.loads("\n".join(result.stdout.strip().splitlines()[:-1]))
+    lines = result.stdout.strip().splitlines()
+    figures = json.loads("\n".join(lines[:-1]))
     assert figures["model"].endswith("best_model.zip")
+    return figures, lines[-1]
+
+
+def test_the_shipped_driving_agent_loads_and_drives(run_cli):
+    figures, last_line = evaluate_shipped(run_cli, "sb3_cv_rl-Driving-v0")
     # the run's first evaluation episode: 87 % of the route (a random agent drives about 3 %)
     assert figures["route_completion"] > 0.5
-    assert "route" in result.stdout.strip().splitlines()[-1]
+    assert "route" in last_line
 
 
 def test_python_dash_m_runs_the_command_line(tmp_path):
@@ -233,11 +239,7 @@ def test_train_pong_on_the_native_vector_env(run_cli, tmp_path):
 
 
 def test_the_shipped_pong_agent_beats_a_random_player(run_cli):
-    result = run_cli("evaluate", str(REPO_ROOT / "trained" / "sb3_cv_rl-Pong-v0"), "--episodes", "1",
-                     "--no-progress")
-    assert result.returncode == 0, result.stderr
-    figures = json.loads("\n".join(result.stdout.strip().splitlines()[:-1]))
-    assert figures["model"].endswith("best_model.zip")
+    figures, _ = evaluate_shipped(run_cli, "sb3_cv_rl-Pong-v0")
     # the run's first evaluation game: lost 14-21 (random play loses 0-21 or 1-21)
     assert figures["mean_return"] > -15
     for name in ("best_model.zip", "model.zip"):

@@ -32,12 +32,18 @@ def test_lidar_beam_against_a_wall_returns_its_distance(distance):
     assert beams[120] == 50.0  # pointing away: nothing hit
 
 
-def test_lidar_scan_sees_a_car_parked_ahead():
-    env = DrivingEnv(observations=("lidar_scan",), number_of_vehicles=1, task_mode="fixed")
+def car_parked_ahead(sensor: str, distance: float, **config) -> tuple[DrivingEnv, np.ndarray]:
+    """The fixed start with the one traffic car parked ``distance`` metres ahead in the ego's
+    lane: the env and what ``sensor`` sees."""
+    env = DrivingEnv(observations=(sensor,), number_of_vehicles=1, task_mode="fixed", **config)
     env.reset(seed=0)
     lane, lane_s, _ = env._route.lane_at(env._progress)
-    place_traffic_car(env, 0, lane, lane_s + 10.0)
-    beams = env._observe()["lidar_scan"]
+    place_traffic_car(env, 0, lane, lane_s + distance)
+    return env, env._observe()[sensor]
+
+
+def test_lidar_scan_sees_a_car_parked_ahead():
+    env, beams = car_parked_ahead("lidar_scan", 10.0)
     assert beams[0] * 50.0 == pytest.approx(10.0 - CAR_LENGTH / 2, abs=1e-6)
     # the kerb 1.75 m to the right of the lane centre (beam 180 of 240 points right)
     assert beams[180] * 50.0 == pytest.approx(env._network.lane_width / 2, abs=1e-6)
@@ -46,11 +52,7 @@ def test_lidar_scan_sees_a_car_parked_ahead():
 def test_lidar_image_marks_a_car_parked_ahead_where_its_rays_stop():
     from sb3_cv_rl.envs.driving.sensors import EgoWindow
 
-    env = DrivingEnv(observations=("lidar",), number_of_vehicles=1, task_mode="fixed")
-    env.reset(seed=0)
-    lane, lane_s, _ = env._route.lane_at(env._progress)
-    place_traffic_car(env, 0, lane, lane_s + 10.0)
-    image = env._observe()["lidar"]
+    env, image = car_parked_ahead("lidar", 10.0)
     config = env.config
     window = EgoWindow(0.0, 0.0, 0.0, config.obs_range, config.d_behind, config.obs_size)
     col, row = int(round(window.ego_col)), window.ego_row
@@ -70,13 +72,9 @@ def test_dashcam_draws_a_car_ahead_at_the_pinhole_size_and_place(distance):
     ahead of the car's centre, sees the 2 m wide rear of a car z metres away f * 2 / z pixels
     wide, its bottom edge f * 1.7 / z pixels below the image centre."""
     size = 256
-    env = DrivingEnv(observations=("camera",), obs_size=size, number_of_vehicles=1, task_mode="fixed")
-    env.reset(seed=0)
-    lane, lane_s, _ = env._route.lane_at(env._progress)
-    place_traffic_car(env, 0, lane, lane_s - 25.0)  # behind, out of view
-    empty = env._observe()["camera"].astype(int)
-    place_traffic_car(env, 0, lane, lane_s + distance)
-    changed = (np.abs(env._observe()["camera"].astype(int) - empty).sum(axis=2) > 0)
+    _, empty = car_parked_ahead("camera", -25.0, obs_size=size)  # behind, out of view
+    env, seen = car_parked_ahead("camera", distance, obs_size=size)
+    changed = np.abs(seen.astype(int) - empty.astype(int)).sum(axis=2) > 0
     rows, cols = np.nonzero(changed)
     focal = (size / 2) / math.tan(math.radians(env.config.camera_fov) / 2)
     z = distance - CAR_LENGTH / 2 - 0.8

@@ -65,6 +65,12 @@ class BookPreprocessing(gym.ObservationWrapper):
         return grey
 
 
+def check_preprocessing(preprocessing: str) -> None:
+    """:raises ValueError: a ``preprocessing`` that is not one of :data:`PREPROCESSINGS`."""
+    if preprocessing not in PREPROCESSINGS:
+        raise ValueError(f"preprocessing must be one of {', '.join(PREPROCESSINGS)}, got {preprocessing!r}")
+
+
 def make_atari_env(env_id: str = "ALE/Pong-v5", preprocessing: str = "book", render_mode: str | None = None,
                    **ale_kwargs: Any) -> gym.Env:
     """One ALE env through ``preprocessing`` and a 4-frame stack, channel first.
@@ -79,8 +85,7 @@ def make_atari_env(env_id: str = "ALE/Pong-v5", preprocessing: str = "book", ren
     :param ale_kwargs: passed to ``gymnasium.make`` (e.g. ``repeat_action_probability``).
     :raises ValueError: an unknown ``preprocessing``.
     """
-    if preprocessing not in PREPROCESSINGS:
-        raise ValueError(f"preprocessing must be one of {', '.join(PREPROCESSINGS)}, got {preprocessing!r}")
+    check_preprocessing(preprocessing)
     import ale_py
 
     gym.register_envs(ale_py)
@@ -235,8 +240,7 @@ def make_atari_vec_env(env_id: str = "ALE/Pong-v5", n_envs: int = 8, seed: int |
 
     :raises ValueError: an unknown ``preprocessing``, ``n_envs < 1``, or an id that is not ALE's.
     """
-    if preprocessing not in PREPROCESSINGS:
-        raise ValueError(f"preprocessing must be one of {', '.join(PREPROCESSINGS)}, got {preprocessing!r}")
+    check_preprocessing(preprocessing)
     if n_envs < 1:
         raise ValueError(f"n_envs must be >= 1, got {n_envs}")
     if preprocessing == "nature" and native:

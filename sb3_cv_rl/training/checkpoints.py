@@ -166,10 +166,36 @@ def read_progress(folder: Path) -> list[dict[str, float]]:
     return rows
 
 
+class CheckpointTimer:
+    """When a run's next checkpoint is due: every ``every`` steps (0: never by steps) and
+    whenever :data:`CHECKPOINT_MINUTES` of wall time have passed since the last one, but not at
+    the run's last step (``total_timesteps``), where the completed run needs none."""
+
+    def __init__(self, every: int, total_timesteps: int | None, start_step: int = 0) -> None:
+        self.every, self.total_timesteps = every, total_timesteps
+        self.last_step, self.last_time = start_step, time.perf_counter()
+
+    def due(self, steps: int) -> bool:
+        if self.total_timesteps is not None and steps >= self.total_timesteps:
+            return False
+        by_steps = self.every > 0 and steps - self.last_step >= self.every
+        return by_steps or time.perf_counter() - self.last_time >= CHECKPOINT_MINUTES * 60
+
+    def write(self, steps: int, *checkpoint: Any, **options: Any) -> None:
+        """:func:`write_checkpoint` now; a failure (a full disk) warns and training goes on,
+        since a checkpoint is insurance."""
+        self.last_step, self.last_time = steps, time.perf_counter()
+        try:
+            write_checkpoint(*checkpoint, **options)
+        except OSError as error:
+            print(f"checkpoint at {steps} steps failed ({error.strerror or error}); training goes on",
+                  file=sys.stderr, flush=True)
+            return
+        print(f"checkpoint at {steps} steps", file=sys.stderr, flush=True)
+
+
 class SaveCheckpoints(BaseCallback):
-    """Writes a checkpoint every ``every`` steps and whenever :data:`CHECKPOINT_MINUTES` of wall
-    time have passed since the last one, except at the run's last step (``total_timesteps``),
-    where the completed run needs none.
+    """Writes the run's checkpoints while SB3 learns, when :class:`CheckpointTimer` says.
 
     :param run_path: the run folder (its partial folder while it trains).
     :param log: the run's episode log; its clock (which a resumed run continues) gives the
@@ -179,65 +205,34 @@ class SaveCheckpoints(BaseCallback):
     def __init__(self, run_path: Path, algo: str, log: EpisodeLog, every: int, replay_buffer: bool,
                  keep_best: Any | None = None, total_timesteps: int | None = None) -> None:
         super().__init__()
-        self.total_timesteps = total_timesteps
         self.run_path, self.algo, self.log = run_path, algo, log
-        self.every, self.replay_buffer, self.keep_best = every, replay_buffer, keep_best
-        self.last_time = time.perf_counter()
-        self.last_step: int | None = None
-        self.written = 0
+        self.replay_buffer, self.keep_best = replay_buffer, keep_best
+        self.timer = CheckpointTimer(every, total_timesteps)
 
     def _on_training_start(self) -> None:
-        self.last_step = self.num_timesteps
+        self.timer.last_step = self.num_timesteps
 
     def _on_step(self) -> bool:
-        if self.last_step is None:
-            self.last_step = self.num_timesteps
-        if self.total_timesteps is not None and self.num_timesteps >= self.total_timesteps:
-            return True
-        due = self.every > 0 and self.num_timesteps - self.last_step >= self.every
-        if due or time.perf_counter() - self.last_time >= CHECKPOINT_MINUTES * 60:
-            self.save()
-        return True
-
-    def save(self) -> None:
-        self.last_step, self.last_time = self.num_timesteps, time.perf_counter()
-        try:
-            write_checkpoint(self.run_path, self.algo, self.model, self.log, self.log.elapsed(),
+        if self.timer.due(self.num_timesteps):
+            self.timer.write(self.num_timesteps, self.run_path, self.algo, self.model, self.log, self.log.elapsed(),
                              self.replay_buffer, self.keep_best)
-        except OSError as error:  # a checkpoint is insurance: a full disk must not end the run
-            print(f"checkpoint at {self.num_timesteps} steps failed ({error.strerror or error}); "
-                  "training goes on", file=sys.stderr, flush=True)
-            return
-        self.written += 1
-        print(f"checkpoint at {self.num_timesteps} steps", file=sys.stderr, flush=True)
+        return True
 
 
 class TabularCheckpoints:
     """:class:`SaveCheckpoints` for the Q-learner, whose ``learn`` calls ``callback(locals,
-    globals)`` after each step."""
+    globals)``."""
 
     def __init__(self, learner: Any, run_path: Path, log: EpisodeLog, every: int,
                  total_timesteps: int | None = None) -> None:
-        self.learner, self.run_path, self.log, self.every = learner, run_path, log, every
-        self.total_timesteps = total_timesteps
-        self.last_time = time.perf_counter()
-        self.last_step = learner.num_timesteps
+        self.learner, self.run_path, self.log = learner, run_path, log
+        self.timer = CheckpointTimer(every, total_timesteps, learner.num_timesteps)
 
     def __call__(self, local_vars: dict[str, Any], global_vars: dict[str, Any]) -> bool:
         steps = self.learner.num_timesteps
-        if self.total_timesteps is not None and steps >= self.total_timesteps:
-            return True
-        due = self.every > 0 and steps - self.last_step >= self.every
-        if due or time.perf_counter() - self.last_time >= CHECKPOINT_MINUTES * 60:
-            self.last_step, self.last_time = steps, time.perf_counter()
-            try:
-                write_checkpoint(self.run_path, "qlearning", self.learner, self.log, self.log.elapsed(),
-                                 replay_buffer=False)
-            except OSError as error:
-                print(f"checkpoint at {steps} steps failed ({error.strerror or error}); training goes on",
-                      file=sys.stderr, flush=True)
-                return True
-            print(f"checkpoint at {steps} steps", file=sys.stderr, flush=True)
+        if self.timer.due(steps):
+            self.timer.write(steps, self.run_path, "qlearning", self.learner, self.log, self.log.elapsed(),
+                             replay_buffer=False)
         return True
 
 

@@ -171,15 +171,26 @@ def load_learner(target: Path, env: gym.Env | None = None, trust_pickle: bool = 
                          f"read by unpickling, which can run code; {TRUST_HINT}")
     model = algorithms.build_learner("dqn", env, config["hyperparams"], int(config.get("seed", 0)), device,
                                      config.get("policy"), double_q=bool(config.get("double_q", False)))
+    load_weights(model, path, device, data)
+    return "dqn", model
+
+
+def load_weights(model: Any, path: Path, device: str, data: dict[str, Any] | None = None) -> None:
+    """Load an SB3 zip's weights (``torch.load(weights_only=True)``, through SB3's
+    ``set_parameters``) and its plain JSON fields (:data:`PLAIN_FIELDS`, ``data`` when already
+    read) into a learner rebuilt with the same settings.
+
+    :raises UsageError: weights whose names or shapes do not fit the learner.
+    """
     try:
-        model.set_parameters(str(path), exact_match=True, device=device)  # torch.load(weights_only=True)
+        model.set_parameters(str(path), exact_match=True, device=device)
     except Exception as error:  # shapes or names that do not fit the rebuilt policy
         raise UsageError(f"cannot load {path}: its weights do not fit the learner its config.yaml describes "
                          f"({type(error).__name__}: {str(error).splitlines()[0]})") from None
+    data = read_zip_data(path) if data is None else data
     for field in PLAIN_FIELDS:
         if isinstance(data.get(field), (int, float)):
             setattr(model, field, data[field])
-    return "dqn", model
 
 
 def _load_trusted(path: Path, device: str) -> Any:

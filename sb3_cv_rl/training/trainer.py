@@ -35,7 +35,7 @@ from sb3_cv_rl.training.checkpoints import (
 from sb3_cv_rl.training.env_factory import make_env, make_vec_env, resolve_env_id
 from sb3_cv_rl.training.episode_log import EpisodeLog, RecordEpisodes
 from sb3_cv_rl.training.evaluation import evaluate, grid_map
-from sb3_cv_rl.training.loading import PLAIN_FIELDS, load_model, read_run_config, read_zip_data
+from sb3_cv_rl.training.loading import load_model, load_weights, read_run_config
 from sb3_cv_rl.training.presets import Preset, resolve_preset
 
 #: OS errors that mean "the run folder cannot be written" (a full disk, a read-only place).
@@ -446,11 +446,7 @@ def restore_checkpoint(checkpoint: dict[str, Any], algo: str, model: Any, train_
         model.rng = np.random.default_rng(resumed_seed)
         train_env.reset(seed=resumed_seed)
     else:
-        model.set_parameters(str(folder / algorithms.MODEL_FILES[algo]), exact_match=True, device=device)
-        data = read_zip_data(folder / algorithms.MODEL_FILES[algo])
-        for name in PLAIN_FIELDS:
-            if isinstance(data.get(name), (int, float)):
-                setattr(model, name, data[name])
+        load_weights(model, folder / algorithms.MODEL_FILES[algo], device)
         if state.get("replay_buffer") and (folder / BUFFER_FILE).is_file():
             load_replay_buffer(model.replay_buffer, folder / BUFFER_FILE)
         else:  # an empty buffer: fill it again before learning from it
