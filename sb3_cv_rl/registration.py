@@ -41,6 +41,11 @@ ENV_SPECS: dict[str, dict[str, Any]] = {
         # a 4-frame stack: (4, 80, 80) uint8. preprocessing="nature" gives (4, 84, 84).
         entry_point="sb3_cv_rl.envs.atari:PongEnv",
     ),
+    f"{NAMESPACE}/Highway-v0": dict(
+        # highway-env's scenarios (scenario="highway-fast-v0" by default) behind the driving
+        # world's observation Dict; highway-env ends and truncates its own episodes.
+        entry_point="sb3_cv_rl.envs.highway:HighwayEnv",
+    ),
 }
 
 

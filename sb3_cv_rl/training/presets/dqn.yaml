@@ -87,6 +87,32 @@ sb3_cv_rl/Driving-v0:
       cnn: small
     net_arch: [256]
 
+# highway-env behind the driving world's Dict (sb3_cv_rl/Highway-v0, highway-fast-v0 by default):
+# highway-env's own SB3 DQN recipe (scripts/sb3_highway_dqn.py: 20,000 steps, lr 5e-4, buffer
+# 15,000, learning from step 200, gamma 0.8, target network every 50 steps, train every step,
+# SB3's default epsilon: 1 to 0.05 over the first 10 %) with MultiSensorExtractor in place of its MLP on Kinematics; compared side by side in
+# benchmarks/highway_agent.py.
+sb3_cv_rl/Highway-v0:
+  n_timesteps: 20000
+  eval_episodes: 20
+  policy: MultiInputPolicy
+  checkpoint_every: 10000
+  learning_rate: 0.0005
+  buffer_size: 15000
+  learning_starts: 200
+  batch_size: 32
+  gamma: 0.8
+  train_freq: 1
+  gradient_steps: 1
+  target_update_interval: 50
+  exploration_fraction: 0.1
+  exploration_final_eps: 0.05
+  policy_kwargs:
+    features_extractor_class: MultiSensorExtractor
+    features_extractor_kwargs:
+      cnn: small
+    net_arch: [256, 256]
+
 # 256-pixel sensors: about 393 KB a transition stored once (LeanDictReplayBuffer), so 5,000
 # transitions take about 2 GB.
 sb3_cv_rl/DrivingBook-v0:
