@@ -72,7 +72,8 @@ class RulesDriver:
         """Distance to the next connector lane of the route within 3 lanes, and whether it is
         busy close enough to matter (braking at 1 m/s^2 from ``speed``)."""
         world = self.world
-        network, route, progress, traffic = world._network, world._route, world._progress, world._traffic
+        simulation, route, progress = world._simulation, world._route, world._progress
+        network, traffic = simulation.network, simulation.traffic
         position = route.position_at(progress)
         for index in range(position, min(position + 3, len(route.lanes))):
             lane = route.lanes[index]

@@ -21,7 +21,7 @@ CONFIGS = {
     "all keys, 6 walkers, 25 cars": ("sb3_cv_rl/Driving-v0", {
         "observations": ("camera", "lidar", "birdeye", "lidar_scan", "state"),
         "number_of_walkers": 6, "number_of_vehicles": 25}, 1500),
-    "40 cars (numpy traffic)": ("sb3_cv_rl/Driving-v0", {"number_of_vehicles": 40}, 1500),
+    "40 cars": ("sb3_cv_rl/Driving-v0", {"number_of_vehicles": 40}, 1500),
     "DrivingBook-v0 (256 px)": ("sb3_cv_rl/DrivingBook-v0", {}, 400),
     "continuous, loop town": ("sb3_cv_rl/Driving-v0", {"discrete": False, "town": "loop"}, 1500),
     "random town, 3 walkers": ("sb3_cv_rl/Driving-v0", {"town": "random", "number_of_walkers": 3}, 1500),

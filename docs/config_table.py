@@ -41,7 +41,9 @@ def _comments(cls: type) -> tuple[dict[str, str], dict[str, str]]:
     comments: dict[int, str] = {}
     for token in tokenize.generate_tokens(io.StringIO(source).readline):
         if token.type == tokenize.COMMENT:
-            comments[token.start[0]] = token.string.lstrip("#").strip()
+            # (a mypy "type: ignore[...]" before the text is not part of the meaning)
+            text = re.sub(r"^type: ignore\[[^\]]*\]\s*#\s*", "", token.string.lstrip("#").strip())
+            comments[token.start[0]] = text
     class_node = next(node for node in ast.walk(ast.parse(source))
                       if isinstance(node, ast.ClassDef) and node.name == cls.__name__)
     inline: dict[str, str] = {}
@@ -107,6 +109,8 @@ def table() -> str:
     for field in dataclasses.fields(cls):
         meaning = (inline.get(field.name) or params.get(field.name, "")).rstrip(".")
         type_name = field.type if isinstance(field.type, str) else getattr(field.type, "__name__", str(field.type))
+        if field.default is None and "None" not in type_name:  # given as None, derived in __post_init__
+            type_name += " | None"
         carla = "yes" if section.get(field.name, "").startswith(CARLA_SECTION) else ""
         default = _cell(_default(field))
         rows.append(f"| `{field.name}` | `{_cell(type_name)}` | {default} | {_cell(meaning)} | {carla} |")

@@ -15,10 +15,10 @@ from sb3_cv_rl.envs.driving.vehicles import CAR_LENGTH, CAR_WIDTH
 
 
 def place_traffic_car(env: DrivingEnv, index: int, lane: int, s: float) -> None:
-    traffic = env._traffic
+    traffic = env._simulation.traffic
     traffic.lane[index], traffic.s[index], traffic.speed[index] = lane, s, 0.0
     traffic._update_poses()
-    env._history.append(traffic.corners())
+    env._simulation.history.append(traffic.corners())
 
 
 # ---------------------------------------------------------------------- LIDAR
@@ -46,7 +46,7 @@ def test_lidar_scan_sees_a_car_parked_ahead():
     env, beams = car_parked_ahead("lidar_scan", 10.0)
     assert beams[0] * 50.0 == pytest.approx(10.0 - CAR_LENGTH / 2, abs=1e-6)
     # the kerb 1.75 m to the right of the lane centre (beam 180 of 240 points right)
-    assert beams[180] * 50.0 == pytest.approx(env._network.lane_width / 2, abs=1e-6)
+    assert beams[180] * 50.0 == pytest.approx(env._simulation.network.lane_width / 2, abs=1e-6)
 
 
 def test_lidar_image_marks_a_car_parked_ahead_where_its_rays_stop():
@@ -106,7 +106,7 @@ def test_dashcam_sees_the_same_with_every_wall_within_reach():
     camera image must be what it is with every wall within reach of the cell."""
     env = DrivingEnv(observations=("camera",), number_of_vehicles=5)
     env.reset(seed=3)
-    walls = env._walls
+    walls = env._simulation.walls
     centres = np.stack(np.meshgrid(walls.x0 + (np.arange(walls.nx) + 0.5) * walls.CELL,
                                    walls.y0 + (np.arange(walls.ny) + 0.5) * walls.CELL), axis=-1)
     distance = point_segment_distance(centres.reshape(-1, 2), walls.ends)
@@ -130,7 +130,7 @@ def test_dashcam_sees_the_same_with_every_wall_within_reach():
 def test_lateral_distance_and_delta_yaw_on_a_straight_lane():
     env = DrivingEnv(observations=("state",), number_of_vehicles=0, task_mode="fixed")
     env.reset(seed=0)
-    ego = env._ego
+    ego = env._simulation.ego
     lane_heading = env._lane_heading
     x0, y0 = ego.x, ego.y
     right = np.array([math.sin(lane_heading), -math.cos(lane_heading)])
@@ -177,7 +177,7 @@ def test_vehicle_front_turns_on_within_15_m_and_off_beyond():
     env = DrivingEnv(observations=("state",), number_of_vehicles=2, task_mode="fixed")
     env.reset(seed=0)
     lane, lane_s, _ = env._route.lane_at(env._progress)
-    place_traffic_car(env, 1, env._network.reverse[lane], 1.0)  # far away, the other way
+    place_traffic_car(env, 1, env._simulation.network.reverse[lane], 1.0)  # far away, the other way
     readings = []
     for gap in (20.0, 16.0, 14.5, 8.0, -6.0):
         place_traffic_car(env, 0, lane, lane_s + gap)
@@ -185,8 +185,8 @@ def test_vehicle_front_turns_on_within_15_m_and_off_beyond():
         readings.append(env._observe()["state"][3])
     assert readings == [0.0, 0.0, 1.0, 1.0, 0.0]
     # a car in the oncoming lane beside the route is not "in front"
-    opposite = env._network.reverse[lane]
-    length = env._network.lanes[lane].length
+    opposite = env._simulation.network.reverse[lane]
+    length = env._simulation.network.lanes[lane].length
     place_traffic_car(env, 0, opposite, length - lane_s - 8.0)
     env._measure_lane()
     assert env._observe()["state"][3] == 0.0
@@ -197,7 +197,7 @@ def test_vehicle_front_comes_on_as_the_ego_closes_in():
     env.reset(seed=0)
     lane, lane_s, _ = env._route.lane_at(env._progress)
     place_traffic_car(env, 0, lane, lane_s + 30.0)
-    env._traffic.desired_speed[:] = 0.0  # a car standing in the lane
+    env._simulation.traffic.desired_speed[:] = 0.0  # a car standing in the lane
     seen = []
     for _ in range(60):
         obs, _, terminated, _, info = env.step(7)  # drive towards it
@@ -211,10 +211,10 @@ def test_vehicle_front_comes_on_as_the_ego_closes_in():
 def test_positive_steering_turns_right_as_in_carla():
     env = DrivingEnv(observations=("state",), number_of_vehicles=0, task_mode="fixed")
     env.reset(seed=0)
-    heading = env._ego.heading
+    heading = env._simulation.ego.heading
     for _ in range(5):
         env.step(8)  # accelerate, steer +0.3
-    assert env._ego.heading < heading
+    assert env._simulation.ego.heading < heading
     assert env._lateral > 0 and env._delta_yaw > 0
 
 
@@ -235,7 +235,7 @@ def test_driving_into_a_car_terminates_with_vehicle_collision():
     env.reset(seed=0)
     lane, lane_s, _ = env._route.lane_at(env._progress)
     place_traffic_car(env, 0, lane, lane_s + 20.0)
-    env._traffic.desired_speed[:] = 0.0
+    env._simulation.traffic.desired_speed[:] = 0.0
     for _ in range(100):
         _, _, terminated, truncated, info = env.step(7)
         if terminated or truncated:
@@ -254,13 +254,14 @@ def test_every_vehicle_collision_is_with_a_real_car():
             _, _, terminated, truncated, info = env.step(env.action_space.sample() if _ % 4 else 7)
             if info["collision"] == "vehicle":
                 hits += 1
-                ego = box_corners(np.array([env._ego.x]), np.array([env._ego.y]),
-                                  np.array([env._ego.heading]), CAR_LENGTH + 0.6, CAR_WIDTH + 0.6)[0]
-                assert any(boxes_overlap(ego, car) for car in env._traffic.corners())
+                ego = box_corners(np.array([env._simulation.ego.x]), np.array([env._simulation.ego.y]),
+                                  np.array([env._simulation.ego.heading]), CAR_LENGTH + 0.6, CAR_WIDTH + 0.6)[0]
+                assert any(boxes_overlap(ego, car) for car in env._simulation.traffic.corners())
             if terminated or truncated:
                 env.reset()
-        far = np.abs(env._traffic.poses[:, :2] - (env._ego.x, env._ego.y)).sum(axis=1) > 30.0
-        for body, is_far in zip(env._world.vehicle_bodies, far):
+        ego = env._simulation.ego
+        far = np.abs(env._simulation.traffic.poses[:, :2] - (ego.x, ego.y)).sum(axis=1) > 30.0
+        for body, is_far in zip(env._simulation.world.vehicle_bodies, far):
             if is_far:
                 assert body.position.x > 1e5  # parked
     assert hits > 0
@@ -282,13 +283,13 @@ def test_traffic_cars_never_collide_with_each_other(seed):
     env = DrivingEnv(observations=("state",), number_of_vehicles=20, number_of_walkers=6,
                      task_mode="fixed")
     env.reset(seed=seed)
-    traffic = env._traffic
+    traffic = env._simulation.traffic
     start_lanes = traffic.lane.copy()
     speeds, crossings = [], 0
     for _ in range(3000):
         previous = traffic.lane.copy()
         env.step(1)  # the ego brakes and stays where it is: traffic drives round it
-        crossings += int(np.sum(env._network.is_connector[traffic.lane] & (traffic.lane != previous)))
+        crossings += int(np.sum(env._simulation.network.is_connector[traffic.lane] & (traffic.lane != previous)))
         speeds.append(traffic.speed.mean())
         corners = traffic.corners()
         centres = traffic.poses[:, :2]
@@ -298,31 +299,6 @@ def test_traffic_cars_never_collide_with_each_other(seed):
     assert np.mean(speeds) > 2.0  # they did drive
     assert crossings > 40  # through many intersections and corners
     assert not np.array_equal(traffic.lane, start_lanes)
-
-
-@pytest.mark.parametrize("town", ["grid", "loop"])
-def test_traffic_step_in_plain_python_equals_the_numpy_one(monkeypatch, town):
-    """Traffic.step runs in plain Python for a few cars; both versions give identical states."""
-    from sb3_cv_rl.envs.driving import vehicles
-
-    def run(plain_limit):
-        monkeypatch.setattr(vehicles, "PLAIN_PYTHON_CARS", plain_limit)
-        env = DrivingEnv(observations=("state",), number_of_vehicles=20, number_of_walkers=6,
-                         town=town)
-        env.reset(seed=3)
-        states = []
-        for step in range(1500):
-            _, _, terminated, truncated, _ = env.step(1 if step % 7 else 5)
-            t = env._traffic
-            states.append(np.concatenate([t.s, t.speed, t.lane, t.next_lane, t.reserved, t.poses.ravel()]))
-            if terminated or truncated:
-                env.reset()
-        return np.array(states)
-
-    plain_limit = vehicles.PLAIN_PYTHON_CARS  # read before the first run patches it to 0
-    numpy_states = run(0)
-    plain_states = run(plain_limit)
-    np.testing.assert_array_equal(plain_states, numpy_states)
 
 
 # IDM by hand, with the model's constants: a = 2 * (1 - (v/v0)^4 - (s*/gap)^2), limited to [-9, 2],
@@ -342,15 +318,12 @@ def test_idm_acceleration_against_hand_computed_values(speed, desired, gap, lead
     assert result[0] == pytest.approx(expected, abs=1e-9)
 
 
-@pytest.mark.parametrize("path", ["plain", "numpy"])
-def test_a_car_behind_a_stopped_leader_comes_to_rest_at_the_idm_minimum_gap(monkeypatch, path):
+def test_a_car_behind_a_stopped_leader_comes_to_rest_at_the_idm_minimum_gap():
     """At rest the IDM's wanted gap is s0 = 2 m, and a = 0 exactly there: the car stops 2 m
-    (bumper to bumper) behind whatever stands ahead, on both traffic paths."""
+    (bumper to bumper) behind whatever stands ahead."""
     from sb3_cv_rl.envs.driving import vehicles
     from sb3_cv_rl.envs.driving.road import grid_town
 
-    if path == "numpy":
-        monkeypatch.setattr(vehicles, "PLAIN_PYTHON_CARS", 0)
     network = grid_town()
     traffic = vehicles.Traffic(network, 1, mean_speed=8.0)
     traffic.spawn(np.random.default_rng(0), [])
@@ -395,5 +368,5 @@ def test_every_random_draw_comes_from_np_random():
     a.reset(seed=11)
     np.random.seed(0)
     b.reset(seed=11)  # the global numpy state must not matter
-    np.testing.assert_array_equal(a._network.nodes, b._network.nodes)
-    np.testing.assert_array_equal(a._traffic.poses, b._traffic.poses)
+    np.testing.assert_array_equal(a._simulation.network.nodes, b._simulation.network.nodes)
+    np.testing.assert_array_equal(a._simulation.traffic.poses, b._simulation.traffic.poses)

@@ -93,14 +93,15 @@ class DrivingConfig:
     max_time_episode: int = 1000  # [steps] truncation
     max_waypt: int = 12  # route waypoints tracked ahead of the car
     obs_range: float = 32.0  # [m] side of the LIDAR / bird-eye square
-    lidar_bin: float | None = None  # [m/px] resolution of the LIDAR / bird-eye images
+    # (obs_size and lidar_bin: None until __post_init__ derives one from the other)
+    lidar_bin: float = None  # type: ignore[assignment]  # [m/px] resolution of the LIDAR / bird-eye images
     d_behind: float = 12.0  # [m] of the square behind the car
     out_lane_thres: float = 2.0  # [m] |lateral_distance| beyond which the episode ends
     desired_speed: float = 8.0  # [m/s] speed above which r_fast = -1
     display_route: bool = True  # draw the route in the bird-eye view and the LIDAR image
     # --- ours ---
     observations: tuple[str, ...] = ("camera", "lidar", "state")
-    obs_size: int | None = None  # [px] side of every image observation (default 64)
+    obs_size: int = None  # type: ignore[assignment]  # [px] side of every image observation (default 64)
     route_length: float = 600.0  # [m] of the ego's route; reaching its end ends the episode
     waypoint_spacing: float = 4.0  # [m] between route waypoints
     max_speed: float = 30.0  # [m/s] the ego's speed limit (no reverse)
@@ -164,7 +165,6 @@ class DrivingConfig:
     @property
     def metres_per_pixel(self) -> float:
         """Resolution of the LIDAR and bird-eye images (and of the map raster)."""
-        assert self.lidar_bin is not None
         return self.lidar_bin
 
     # ------------------------------------------------------------------ checks

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from collections import deque
 from collections.abc import Mapping
 from typing import Any
 
@@ -12,14 +11,11 @@ import numpy as np
 from gymnasium import spaces
 
 from sb3_cv_rl.envs.driving.config import BOOK_SETTINGS, DrivingConfig
-from sb3_cv_rl.envs.driving.rendering import Window, map_raster, panel, walls_of
-from sb3_cv_rl.envs.driving.road import RoadNetwork, build_town
+from sb3_cv_rl.envs.driving.rendering import Window, panel
+from sb3_cv_rl.envs.driving.road import build_town
 from sb3_cv_rl.envs.driving.route import Route, heading_error
 from sb3_cv_rl.envs.driving.sensors import SENSORS, Scene, Sensor
-from sb3_cv_rl.envs.driving.vehicles import CAR_LENGTH, EgoVehicle, Traffic, Walkers
-from sb3_cv_rl.envs.driving.world import World
-
-VEHICLE_FRONT_DISTANCE = 15.0  # [m] centre to centre, along the lane
+from sb3_cv_rl.envs.driving.simulation import Simulation
 
 #: The keys of ``info`` after ``step`` (``reset`` gives the same ones but ``rewards``).
 INFO_KEYS = ("route_completion", "collision", "distance", "speed", "lateral_distance",
@@ -125,51 +121,48 @@ class DrivingEnv(gym.Env):
             self.action_space: spaces.Space = spaces.Discrete(config.n_actions)
         else:
             self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
-        self._network: RoadNetwork | None = None
-        self._world: World | None = None
+        # the town and everything that moves in it: built once, or at every reset for town="random"
+        self._simulation = Simulation(build_town(config.town, np.random.default_rng(0)), config)
+        # the episode: the ego's route, and where the ego is on it (set by reset and step)
+        self._route_or_none: Route | None = None
+        self._steps = 0
+        self._progress = 0.0  # [m] along the route
+        self._lateral = 0.0  # [m] from the route's lane centre, positive to the right
+        self._lane_heading = 0.0  # [rad] of the route's lane at the ego
+        self._delta_yaw = 0.0  # [rad] the ego's heading error, positive pointing right of the lane
+        self._vehicle_front = 0.0
+        self._collision: str | bool = False
+        self._observation: dict[str, np.ndarray] = {}
+        self._last_scene: Scene | None = None
         self._render_sensors: dict[str, Sensor] | None = None
         self._window: Window | None = None
-        self._last_scene: Scene | None = None
-        self._observation: dict[str, np.ndarray] = {}
-        # the ego as an obstacle on its lane, for the traffic: lane, s, speed, length
-        self._ego_obstacle = (np.zeros(1, np.int64), np.zeros(1), np.zeros(1), np.full(1, CAR_LENGTH))
+
+    @property
+    def _route(self) -> Route:
+        if self._route_or_none is None:
+            raise RuntimeError("call reset() before step(): the episode has no route yet")
+        return self._route_or_none
 
     # ------------------------------------------------------------------ episodes
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         super().reset(seed=seed)
         c, rng = self.config, self.np_random
-        if self._network is None or c.town == "random":
-            self._network = build_town(c.town, rng)
-            self._world = None
-        network = self._network
-        if self._world is None:
-            # the pymunk LIDAR sees the bodies, so all within its range (Manhattan) must be synced
-            pymunk_reach = (max(c.obs_range, c.lidar_scan_range) + 10.0) * math.sqrt(2)
-            reach = pymunk_reach if c.lidar_backend == "pymunk" else 25.0
-            self._world = World(network, c.number_of_vehicles, c.number_of_walkers, sync_radius=reach)
-            self._raster = map_raster(network, c.metres_per_pixel)
-            self._walls = walls_of(network)
-            self._traffic = Traffic(network, c.number_of_vehicles, c.traffic_speed)
-            self._walkers = Walkers(network, c.number_of_walkers)
-
+        if c.town == "random":
+            self._simulation = Simulation(build_town(c.town, rng), c)
+        network = self._simulation.network
         if c.task_mode == "fixed":
             lane, s = network.road_lanes[0], 5.0
         else:
             lane = int(network.road_lanes[int(rng.integers(len(network.road_lanes)))])
             s = float(rng.uniform(2.0, network.lanes[lane].length - 2.0))
-        self._route = Route.plan(network, lane, s, c.route_length, rng)
+        self._route_or_none = route = Route.plan(network, lane, s, c.route_length, rng)
         x, y, heading = (float(v[0]) for v in network.poses(np.array([lane]), np.array([s])))
-        self._ego = EgoVehicle(x, y, heading, max_speed=c.max_speed, max_steer_angle=c.max_steer_angle)
-        ahead = self._route.waypoints(0.0, 3, 6.0)[:, :2]
-        self._traffic.spawn(rng, keep_clear=[(x, y)] + [tuple(p) for p in ahead])
-        self._walkers.spawn(rng)
-        self._world.place((x, y, heading))
-        self._history: deque[np.ndarray] = deque(maxlen=c.max_past_step)
-        self._history.append(self._traffic.corners())
+        ahead = [(float(px), float(py)) for px, py in route.waypoints(0.0, 3, 6.0)[:, :2]]
+        self._simulation.start((x, y, heading), ahead, rng)
         self._steps = 0
         self._progress = 0.0
-        self._collision: str | bool = False
+        self._collision = False
         self._measure_lane()
         observation = self._observe()
         info = self._info()
@@ -179,55 +172,45 @@ class DrivingEnv(gym.Env):
         return observation, info
 
     def step(self, action: Any) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
-        c = self.config
         acceleration, steer = self._decode(action)
-        ego = self._ego
-        ego.acceleration, ego.steer = acceleration, steer
-
-        lane, lane_s, previous = self._route.lane_at(self._progress)
-        ego_obstacle = self._ego_obstacle
-        ego_obstacle[0][0], ego_obstacle[1][0], ego_obstacle[2][0] = lane, lane_s, ego.speed
-        obstacles = ego_obstacle
-        if self._walkers.count:
-            walker_obstacles = self._walkers.obstacles()
-            obstacles = tuple(np.concatenate([e, w]) for e, w in zip(ego_obstacle, walker_obstacles))
-        network = self._network
-        held = {lane} if network.is_connector[lane] else set()
-        if previous >= 0 and network.is_connector[previous] and lane_s < CAR_LENGTH:
-            held.add(previous)
-        vehicle_from = self._traffic.poses.copy()
-        vehicle_to = self._traffic.step(c.dt, self.np_random, obstacles, held)
-        walker_from = self._walkers.xy.copy()
-        walker_to = self._walkers.step(c.dt, self.np_random, self._traffic.lane, self._traffic.s,
-                                       lane, lane_s)
-        hit = self._world.step(ego, c.dt, c.physics_substeps, vehicle_from, vehicle_to,
-                               walker_from, walker_to)
-        self._history.append(self._traffic.corners())
-        self._steps += 1
+        hit = self._simulation.step(acceleration, steer, self._route.lane_at(self._progress), self.np_random)
         self._collision = hit if hit is not None else False
+        self._steps += 1
         self._measure_lane()
-
-        lateral = self._lateral
-        lspeed_lon = ego.speed * math.cos(ego.heading - self._lane_heading)
-        rewards = {
-            "r_collision": -1.0 if self._collision else 0.0,
-            "lspeed_lon": lspeed_lon,
-            "r_fast": -1.0 if lspeed_lon > c.desired_speed else 0.0,
-            "r_out": -1.0 if abs(lateral) > c.out_lane_thres else 0.0,
-            "r_steer": -steer**2,
-            "r_lat": -abs(steer) * lspeed_lon**2,
-        }
-        reward = (200 * rewards["r_collision"] + rewards["lspeed_lon"] + 10 * rewards["r_fast"]
-                  + rewards["r_out"] + 5 * rewards["r_steer"] + 0.2 * rewards["r_lat"] - 0.1)
-        success = self._progress >= self._route.length and not self._collision
-        terminated = bool(self._collision) or abs(lateral) > c.out_lane_thres or success
-        truncated = self._steps >= c.max_time_episode and not terminated
+        reward, rewards = self._reward(steer)
+        terminated, truncated = self._is_terminated(), self._is_truncated()
         observation = self._observe()
         info = self._info()
         info["rewards"] = rewards
         if self.render_mode == "human":
             self.render()
-        return observation, float(reward), terminated, truncated, info
+        return observation, reward, terminated, truncated, info
+
+    def _reward(self, steer: float) -> tuple[float, dict[str, float]]:
+        """gym-carla's reward and its terms (see the class's doc)."""
+        c, ego = self.config, self._simulation.ego
+        lspeed_lon = ego.speed * math.cos(ego.heading - self._lane_heading)
+        rewards = {
+            "r_collision": -1.0 if self._collision else 0.0,
+            "lspeed_lon": lspeed_lon,
+            "r_fast": -1.0 if lspeed_lon > c.desired_speed else 0.0,
+            "r_out": -1.0 if abs(self._lateral) > c.out_lane_thres else 0.0,
+            "r_steer": -steer**2,
+            "r_lat": -abs(steer) * lspeed_lon**2,
+        }
+        reward = (200 * rewards["r_collision"] + rewards["lspeed_lon"] + 10 * rewards["r_fast"]
+                  + rewards["r_out"] + 5 * rewards["r_steer"] + 0.2 * rewards["r_lat"] - 0.1)
+        return float(reward), rewards
+
+    def _is_success(self) -> bool:
+        return self._progress >= self._route.length and not self._collision
+
+    def _is_terminated(self) -> bool:
+        """A collision, the ego out of its lane, or the route's end reached."""
+        return bool(self._collision) or abs(self._lateral) > self.config.out_lane_thres or self._is_success()
+
+    def _is_truncated(self) -> bool:
+        return self._steps >= self.config.max_time_episode and not self._is_terminated()
 
     def _decode(self, action: Any) -> tuple[float, float]:
         """(acceleration, steering command) of an action.
@@ -256,38 +239,17 @@ class DrivingEnv(gym.Env):
     # ------------------------------------------------------------------ measurements
     def _measure_lane(self) -> None:
         """Route progress, lateral distance, heading error and vehicle_front of the ego now."""
-        ego = self._ego
+        ego = self._simulation.ego
         self._progress, self._lateral, self._lane_heading = self._route.project_point(
             ego.x, ego.y, self._progress - 1.0, self._progress + 2.0 + ego.speed * self.config.dt)
         self._delta_yaw = heading_error(ego.heading, self._lane_heading)
-        self._vehicle_front = self._something_ahead()
-
-    def _something_ahead(self) -> float:
-        """1.0 when a car or walker is in the route's lane at most 15 m ahead (centre to centre,
-        measured along the lane)."""
-        route, progress = self._route, self._progress
-        lanes, s = self._traffic.lane.tolist(), self._traffic.s.tolist()  # a few: plain Python
-        if self._walkers.count:
-            walker_lanes, walker_s = self._walkers.obstacles()[:2]
-            lanes, s = lanes + walker_lanes.tolist(), s + walker_s.tolist()
-        if not lanes:
-            return 0.0
-        position = route.position_at(progress)
-        for p in range(position, min(position + 3, len(route.lanes))):
-            offset = route.lane_offsets[p] - progress
-            if offset > VEHICLE_FRONT_DISTANCE:
-                break
-            lane = route.lanes[p]
-            for other_lane, other_s in zip(lanes, s):
-                if other_lane == lane and 0.0 < other_s + offset <= VEHICLE_FRONT_DISTANCE:
-                    return 1.0
-        return 0.0
+        self._vehicle_front = self._simulation.vehicle_front(self._route, self._progress)
 
     def _make_scene(self) -> Scene:
-        state = np.array([self._lateral, -self._delta_yaw, self._ego.speed, self._vehicle_front])
-        return Scene(self.config, self._world, self._raster,
-                     (self._ego.x, self._ego.y, self._ego.heading), self._history,
-                     self._walkers.xy, self._route, self._progress, state, self._walls)
+        sim, ego = self._simulation, self._simulation.ego
+        state = np.array([self._lateral, -self._delta_yaw, ego.speed, self._vehicle_front])
+        return Scene(self.config, sim.world, sim.raster, (ego.x, ego.y, ego.heading), sim.history,
+                     sim.walkers.xy, self._route, self._progress, state, sim.walls)
 
     def _observe(self) -> dict[str, np.ndarray]:
         self._last_scene = scene = self._make_scene()
@@ -299,9 +261,9 @@ class DrivingEnv(gym.Env):
             "route_completion": float(min(max(self._progress / self._route.length, 0.0), 1.0)),
             "collision": self._collision,
             "distance": float(self._progress),
-            "speed": float(self._ego.speed),
+            "speed": float(self._simulation.ego.speed),
             "lateral_distance": float(self._lateral),
-            "is_success": bool(self._progress >= self._route.length and not self._collision),
+            "is_success": self._is_success(),
             "rewards": {},
         }
 
@@ -312,6 +274,8 @@ class DrivingEnv(gym.Env):
             gym.logger.warn("render() called without a render_mode; "
                             "make the env with render_mode='rgb_array' or 'human'")
             return None
+        if self._last_scene is None:
+            raise RuntimeError("call reset() before render(): there is nothing to draw yet")
         if self._render_sensors is None:
             self._render_sensors = {name: SENSORS[name](self.config)
                                     for name in ("birdeye", "lidar", "camera")}

@@ -286,10 +286,9 @@ class Dashcam:
                 if dx * fx + dy * fy > -6.0 and abs(dx) + abs(dy) < self.mover_reach:
                     near.append(i)
             if near:
-                near = np.array(near)
                 movers = (corners, heights, colours)
                 faces = np.concatenate([faces, _box_faces(corners.take(near, axis=0), heights.take(near),
-                                                          colours.take(near, axis=0), near)])
+                                                          colours.take(near, axis=0), np.array(near))])
         if len(faces):
             self._draw_faces(image, pose, faces, movers)
         return image
@@ -321,7 +320,7 @@ class Dashcam:
         culled = faces @ self._cull
         tests = culled > 0.0
         passed = tests[:, :8] | tests[:, 8:16]  # (F, 8): each test passed by one end or the other
-        keep = passed.all(axis=1).nonzero()[0]
+        keep = np.flatnonzero(passed.all(axis=1))
         if len(keep) == 0:
             return
         culled, faces = culled.take(keep, axis=0), faces.take(keep, axis=0)
@@ -382,7 +381,7 @@ class Dashcam:
         return u + v + u + v + u + v + u + v
 
     def _draw_top(self, image: np.ndarray, pose: tuple[float, ...], footprint: list[list[float]],
-                  height: float, colour: tuple[int, int, int]) -> None:
+                  height: float, colour: tuple[int, ...]) -> None:
         """The top of a box lower than the camera, if it lies in front of it (plain floats:
         four points are cheaper without numpy)."""
         if height >= self.mount_height:

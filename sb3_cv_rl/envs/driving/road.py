@@ -14,6 +14,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import cv2
 import numpy as np
@@ -107,7 +108,7 @@ class RoadNetwork:
 
     # ------------------------------------------------------------------ construction
     def _add_lane(self, points: np.ndarray, headings: np.ndarray, node: int, connector: bool,
-                  **extra: float) -> int:
+                  **extra: Any) -> int:
         lane = Lane(len(self.lanes), points, headings, node, connector, **extra)
         self.lanes.append(lane)
         return lane.index
@@ -268,8 +269,8 @@ class RoadNetwork:
             pts = np.stack([(poly[:, 0] - x0) / res, (y1 - poly[:, 1]) / res], axis=1)
             cv2.fillPoly(mask, [np.round(pts).astype(np.int32)], 255)
         size = int(2 * pad / res) + 1
-        mask = cv2.dilate(mask, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size)))
-        integral = cv2.integral(mask // 255)
+        near_road = cv2.dilate(mask, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size)))
+        integral = cv2.integral(near_road // 255)
         buildings = []
         pitch, side = 16.0, 12.0
         for gx in np.arange(x0 + 4.0, x1 - side - 4.0, pitch):
@@ -303,16 +304,15 @@ class RoadNetwork:
         for lane in self.lanes:
             self.successor_matrix[lane.index, lane.successors] = True
         self.is_connector = np.array([lane.is_connector for lane in self.lanes])
-        # connectors: the one lane they lead to / come from; road lanes: -1
-        self.connector_exit = np.array([lane.successors[0] if lane.is_connector else -1 for lane in self.lanes])
-        self.connector_entry = np.array([lane.predecessors[0] if lane.is_connector else -1 for lane in self.lanes])
-        self.speed_limits = np.array([lane.speed_limit for lane in self.lanes])
-        # the same per lane as plain Python lists, for loops over a few cars: lengths, connector
-        # exits, successor sets, speed limits, whether it is a road lane (not a connector)
-        self.plain_lanes = (self.lane_lengths.tolist(), self.connector_exit.tolist(),
-                            [frozenset(lane.successors) for lane in self.lanes],
-                            self.speed_limits.tolist(), (~self.is_connector).tolist())
-        self.plain_connector_entry = self.connector_entry.tolist()
+        # per lane, plain Python lists for the traffic's loops over a few cars: its length, for a
+        # connector the one lane it leads to / comes from (road lanes: -1), its successors, its
+        # comfortable speed, and whether it is a road lane (not a connector)
+        self.lane_length_list = self.lane_lengths.tolist()
+        self.connector_exits = [lane.successors[0] if lane.is_connector else -1 for lane in self.lanes]
+        self.connector_entries = [lane.predecessors[0] if lane.is_connector else -1 for lane in self.lanes]
+        self.successor_sets = [frozenset(lane.successors) for lane in self.lanes]
+        self.speed_limits = [lane.speed_limit for lane in self.lanes]
+        self.is_road_lane = [not lane.is_connector for lane in self.lanes]
         # per point i of flat_points (up to the last): x, y, heading, s, the step's length (at least
         # 1e-12), and the step to point i + 1 in x, y and heading (wrapped)
         p, h, fs = self.flat_points, self.flat_headings, self.flat_s
@@ -411,7 +411,7 @@ def _ring(nodes: np.ndarray, name: str) -> RoadNetwork:
     cut = np.minimum(22.0, 0.4 * shortest_adjacent)
     for i in range(k):  # a corner must turn by less than 120 deg and leave a real arc radius
         a, b = nodes[i] - nodes[i - 1], nodes[(i + 1) % k] - nodes[i]
-        turn = abs(wrap_angle(math.atan2(b[1], b[0]) - math.atan2(a[1], a[0])))
+        turn = abs(float(wrap_angle(math.atan2(b[1], b[0]) - math.atan2(a[1], a[0]))))
         if turn > math.radians(120) or cut[i] / math.tan(max(turn, 1e-3) / 2) < 2 * LANE_WIDTH:
             raise ValueError("corner too sharp")
     return RoadNetwork(nodes, edges, cut, name=name)

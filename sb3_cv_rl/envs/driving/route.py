@@ -26,7 +26,11 @@ class Route:
         self.network = network
         self.lanes = lanes
         self.length = length
-        points, headings, lane_of, lane_s, position = [], [], [], [], []
+        points: list[np.ndarray] = []
+        headings: list[np.ndarray] = []
+        lane_of: list[np.ndarray] = []
+        lane_s: list[np.ndarray] = []
+        position: list[np.ndarray] = []
         for k, index in enumerate(lanes):
             lane = network.lanes[index]
             keep = np.arange(len(lane.points)) if k == 0 else np.arange(1, len(lane.points))
@@ -35,9 +39,9 @@ class Route:
                 x, y, h = network.poses(np.array([index]), np.array([start_s]))
                 points.append(np.array([[x[0], y[0]]]))
                 headings.append(h)
-                lane_of.append([index])
-                lane_s.append([start_s])
-                position.append([0])
+                lane_of.append(np.array([index]))
+                lane_s.append(np.array([start_s]))
+                position.append(np.array([0]))
             points.append(lane.points[keep])
             headings.append(lane.headings[keep])
             lane_of.append(np.full(len(keep), index))

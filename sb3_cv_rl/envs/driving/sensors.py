@@ -8,6 +8,7 @@ A :class:`Scene` holds what the sensors look at for one step and computes the sh
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import cv2
 import numpy as np
@@ -49,7 +50,7 @@ class Scene:
     """
 
     def __init__(self, config: DrivingConfig, world: World, raster: MapRaster,
-                 ego: tuple[float, float, float], vehicle_history: list[np.ndarray],
+                 ego: tuple[float, float, float], vehicle_history: Sequence[np.ndarray],
                  walker_xy: np.ndarray, route: Route, progress: float, state: np.ndarray,
                  walls: Walls) -> None:
         self.config = config
@@ -213,10 +214,10 @@ class LidarSensor(ImageSensor):
                                          scene.agent_segments, kerbs=False,
                                          backend=self.config.lidar_backend)
         window = scene.window
-        ends = distance.repeat(2)
-        ends *= self._steps
-        ends += self._centre
-        ends = ends.reshape(-1, 2)  # (N, 2) fixed-point (col, row) where each ray ends
+        flat_ends = distance.repeat(2)
+        flat_ends *= self._steps
+        flat_ends += self._centre
+        ends = flat_ends.reshape(-1, 2)  # (N, 2) fixed-point (col, row) where each ray ends
         hit = distance < self.max_range
         # the region the rays reach; away from hits, every 8th ray is enough for its outline
         outline = hit | self._every_8th
@@ -229,6 +230,7 @@ class LidarSensor(ImageSensor):
         # kerbs (channel 0) and drivable ground (1) where the rays reach (kerbs are low: the
         # rays pass over them); the raster's channel 2 is empty, the route is drawn there first
         lidar = window.from_raster(scene.raster, scene.raster.lidar_channels, cv2.INTER_NEAREST)
+        image: np.ndarray
         if self.config.display_route:
             image = np.zeros((size, size, 3), np.uint8)
             cv2.polylines(image, [scene.route_pixels()], False, (0, 0, 255), self.route_width,
@@ -238,14 +240,15 @@ class LidarSensor(ImageSensor):
             image = cv2.bitwise_and(lidar, lidar, mask=seen)
         # hit pixels (col, row)
         cr = (ends.take(hit.nonzero()[0], axis=0) * (1.0 / SCALE)).round().astype(np.int64)
-        inside = ((cr >= 0) & (cr < size)).all(axis=1)  # column and row both in the image
+        inside = np.all((cr >= 0) & (cr < size), axis=1)  # column and row both in the image
         cr = cr.take(inside.nonzero()[0], axis=0)
         if self._dot is None:
             image[cr[:, 1], cr[:, 0], 0] = 255
         else:
             points = np.zeros((size, size), np.uint8)
             points[cr[:, 1], cr[:, 0]] = 255
-            image[:, :, 0] |= cv2.dilate(points, self._dot)
+            dots: np.ndarray = cv2.dilate(points, self._dot)
+            image[:, :, 0] |= dots
         return image
 
 

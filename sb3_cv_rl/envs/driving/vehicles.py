@@ -28,9 +28,17 @@ IDM_MAX_BRAKING = 9.0  # [m/s^2] the hardest a car can brake
 IDM_MIN_GAP = 2.0  # [m] bumper to bumper when stopped
 IDM_TIME_GAP = 1.2  # [s]
 STOP_LINE = 1.0  # [m] before the end of a lane, where a car without a reservation stops
-LOOKAHEAD = 60.0  # [m] beyond which leaders are ignored
 WALKER_SPEED = 1.4  # [m/s]
-PLAIN_PYTHON_CARS = 24  # up to this many cars, Traffic.step runs in plain Python (faster for a few)
+
+
+@dataclass
+class Ahead:
+    """What each car of :class:`Traffic` has ahead on its path this step (lists, one per car)."""
+
+    remaining: list[float]  # [m] to the end of its lane
+    gap: list[float]  # [m] bumper to bumper to the leader (inf: nothing ahead), or to the stop line
+    leader_speed: list[float]  # [m/s] of the leader (0 for a stop line)
+    first_in_lane: list[bool]  # no other car ahead on its lane
 
 
 @dataclass
@@ -80,10 +88,7 @@ class Traffic:
         self.desired_speed = np.zeros(count)
         self.next_lane = np.zeros(count, dtype=np.int64)  # the connector chosen at the lane's end
         self.reserved = np.full(count, -1, dtype=np.int64)  # connector held, -1 none
-        self._lengths = np.full(count, CAR_LENGTH)
-        self._rows = np.arange(count)
         self._holding = False  # whether any car holds a reservation
-        self._on_road = ~network.is_connector
         self.poses = np.zeros((count, 3))
 
     # ------------------------------------------------------------------ episodes
@@ -120,7 +125,9 @@ class Traffic:
     # ------------------------------------------------------------------ dynamics
     def step(self, dt: float, rng: np.random.Generator, obstacles: tuple[np.ndarray, ...],
              held_by_others: set[int]) -> np.ndarray:
-        """Move every car by ``dt`` and return their new poses (N, 3).
+        """Move every car by ``dt`` and return their new poses (N, 3), in four phases: each car
+        finds what is ahead on its path (:meth:`_leaders`), the cars near an intersection take
+        turns (:meth:`_right_of_way`), the IDM gives each car its acceleration, and the cars move.
 
         :param obstacles: (lanes, s, speeds, lengths) of other things on lanes: the ego and
             walkers on crossings.
@@ -128,201 +135,111 @@ class Traffic:
         """
         if self.count == 0:
             return self.poses
-        if self.count <= PLAIN_PYTHON_CARS:
-            return self._step_plain(dt, rng, obstacles, held_by_others)
-        net = self.network
-        lane, s, speed = self.lane, self.s, self.speed
-        ob_lane = np.concatenate((lane, obstacles[0]))
-        ob_s = np.concatenate((s, obstacles[1]))
-        lane_length = net.lane_lengths[lane]
-        remaining = lane_length - s
-        # distance from each car's centre to each obstacle's centre along the car's path: on the
-        # same lane ahead, on a lane right after this one, or on the lane after the next connector
-        same = ob_lane == lane[:, None]
-        along = ob_s - s[:, None]
-        in_front = same & (along > 0.0)
-        ahead = np.where(in_front, along, np.inf)
-        beyond = remaining[:, None] + ob_s
-        next_lane = self.next_lane
-        through = np.where(ob_lane == net.connector_exit[next_lane][:, None],
-                           beyond + net.lane_lengths[next_lane][:, None], np.inf)
-        np.minimum(ahead, np.where(net.successor_matrix[lane[:, None], ob_lane], beyond, through),
-                   out=ahead)
-        leader = ahead.argmin(axis=1)
-        distance = ahead[self._rows, leader]
-        ob_len = np.concatenate((self._lengths, obstacles[3]))
-        gap = distance - 0.5 * (CAR_LENGTH + ob_len[leader])
-        leader_speed = np.concatenate((speed, obstacles[2]))[leader]
-
-        # right of way: the first car of a lane near its end asks for its connector
-        if self._holding:
-            self._release()
-        on_road = self._on_road[lane]
-        unreserved = on_road & (self.reserved < 0)
-        asking = unreserved & (remaining < np.maximum(12.0, speed * speed * (0.5 / IDM_COMFORT_BRAKING) + 8.0))
-        if asking.any():
-            held = set(self.reserved[self.reserved >= 0].tolist()) | held_by_others
-            first_in_lane = ~in_front[:, : self.count].any(axis=1)
-            for i in np.flatnonzero(asking & first_in_lane).tolist():
-                wanted = int(self.next_lane[i])
-                if not (net.conflicts[wanted] & held):
-                    self.reserved[i] = wanted
-                    held.add(wanted)
-                    self._holding = True
-            unreserved = on_road & (self.reserved < 0)
-        stop_gap = remaining - (0.5 * CAR_LENGTH + STOP_LINE)
-        wait_here = unreserved & (stop_gap < gap)
-        if wait_here.any():
-            gap = np.where(wait_here, stop_gap, gap)
-            leader_speed = np.where(wait_here, 0.0, leader_speed)
-
-        # slow down for curves: this lane's comfortable speed, and the next's when near it
-        limit = net.speed_limits[lane]
-        limit = np.where(remaining < 25.0, np.minimum(limit, net.speed_limits[next_lane]), limit)
-        desired = np.minimum(self.desired_speed, limit)
-        acceleration = idm_acceleration(speed, desired, gap, leader_speed)
-        new_speed = np.maximum(speed + acceleration * dt, 0.0)
-        self.s = s + (0.5 * dt) * (speed + new_speed)
-        self.speed = new_speed
-        if (self.s > lane_length).any():
-            self._advance_lanes(rng)
-        self._update_poses()
+        # a few cars each: plain Python floats, without the fixed cost of numpy calls on arrays
+        # of ten numbers; numpy where whole arrays meet (the IDM, the motion)
+        lanes, s, speeds = self.lane.tolist(), self.s.tolist(), self.speed.tolist()
+        next_lanes = self.next_lane.tolist()
+        ahead = self._leaders(lanes, s, speeds, next_lanes, obstacles)
+        self._right_of_way(lanes, s, speeds, next_lanes, ahead, held_by_others)
+        acceleration = idm_acceleration(self.speed, self._desired_speeds(lanes, next_lanes, ahead.remaining),
+                                        np.array(ahead.gap), np.array(ahead.leader_speed))
+        self._move(dt, acceleration, rng)
         return self.poses
 
-    def _step_plain(self, dt: float, rng: np.random.Generator, obstacles: tuple[np.ndarray, ...],  # noqa: C901 (a second copy of step, to be merged into it)
-                    held_by_others: set[int]) -> np.ndarray:
-        """:meth:`step` for a few cars, in plain Python floats: the same rules and the same
-        arithmetic, operation for operation (a test checks that both give identical states),
-        without the fixed cost of some fifty numpy calls on arrays of ten numbers."""
-        net, n = self.network, self.count
-        lengths, exits, successors, limits, on_road = net.plain_lanes
-        lane, s, speed = self.lane.tolist(), self.s.tolist(), self.speed.tolist()
-        next_lane = self.next_lane.tolist()
-        ob_lane = lane + obstacles[0].tolist()
-        ob_s = s + obstacles[1].tolist()
-        ob_speed = speed + obstacles[2].tolist()
-        ob_len = [CAR_LENGTH] * n + obstacles[3].tolist()
-        # the obstacles by lane: a car looks only at the lanes on its path
-        by_lane: dict[int, list[tuple[int, float]]] = {}
-        for j, (lj, sj) in enumerate(zip(ob_lane, ob_s)):
-            by_lane.setdefault(lj, []).append((j, sj))
-        # the nearest thing ahead of each car along its path, as in ``step`` (ties: the lowest
-        # obstacle index, as argmin's)
-        remaining, gap, leader_speed, first_in_lane = [], [], [], []
-        inf = math.inf
+    def _leaders(self, lanes: list[int], s: list[float], speeds: list[float], next_lanes: list[int],
+                 obstacles: tuple[np.ndarray, ...]) -> Ahead:
+        """For each car the nearest thing ahead on its path (another car or an obstacle on the
+        same lane ahead, on a lane right after this one, or on the lane after its next
+        connector), centre to centre; ties go to the lowest index (cars, then obstacles)."""
+        n = self.count
+        net = self.network
+        lengths, exits, successors = net.lane_length_list, net.connector_exits, net.successor_sets
+        ob_lanes = lanes + obstacles[0].tolist()
+        ob_speeds = speeds + obstacles[2].tolist()
+        ob_lengths = [CAR_LENGTH] * n + obstacles[3].tolist()
+        by_lane: dict[int, list[tuple[int, float]]] = {}  # a car looks only at the lanes on its path
+        for j, (lane_j, s_j) in enumerate(zip(ob_lanes, s + obstacles[1].tolist(), strict=True)):
+            by_lane.setdefault(lane_j, []).append((j, s_j))
+        ahead = Ahead([], [], [], [])
         for i in range(n):
-            li, si, nl = lane[i], s[i], next_lane[i]
-            rem = lengths[li] - si
-            after, after_length, following = exits[nl], lengths[nl], successors[li]
-            best, leader, first = inf, 0, True
-            for path_lane in (li, after, *following):
-                on_path = by_lane.get(path_lane)
-                if on_path is None:
-                    continue
-                same, next_to = path_lane == li, path_lane in following
-                beyond = not next_to and path_lane == after
-                for j, sj in on_path:
-                    d = inf
-                    if same:
-                        along = sj - si
-                        if along > 0.0:
-                            d = along
-                            if j < n:
-                                first = False
-                    if next_to:
-                        through = rem + sj
-                        if through < d:
-                            d = through
-                    elif beyond:
-                        through = rem + sj + after_length
-                        if through < d:
-                            d = through
-                    if d < best or (d == best and j < leader):
-                        best, leader = d, j
-            remaining.append(rem)
-            gap.append(best - 0.5 * (CAR_LENGTH + ob_len[leader]))
-            leader_speed.append(ob_speed[leader])
-            first_in_lane.append(first)
+            lane, s_i = lanes[i], s[i]
+            remaining = lengths[lane] - s_i
+            after = exits[next_lanes[i]]  # where the next connector leads
+            after_length, following = lengths[next_lanes[i]], successors[lane]
+            best, leader, first = math.inf, 0, True
+            for path_lane in (lane, after, *following):
+                for j, s_j in by_lane.get(path_lane, ()):
+                    distance = math.inf
+                    if path_lane == lane and s_j - s_i > 0.0:
+                        distance = s_j - s_i
+                        first = first and j >= n
+                    if path_lane in following:
+                        distance = min(distance, remaining + s_j)
+                    elif path_lane == after:
+                        distance = min(distance, remaining + s_j + after_length)
+                    if distance < best or (distance == best and j < leader):
+                        best, leader = distance, j
+            ahead.remaining.append(remaining)
+            ahead.gap.append(best - 0.5 * (CAR_LENGTH + ob_lengths[leader]))
+            ahead.leader_speed.append(ob_speeds[leader])
+            ahead.first_in_lane.append(first)
+        return ahead
 
-        # right of way: reservations are given back (as ``_release`` does), then the first car
-        # of a lane near its end asks for its connector
-        reserved = self.reserved.tolist()
+    def _right_of_way(self, lanes: list[int], s: list[float], speeds: list[float], next_lanes: list[int],
+                      ahead: Ahead, held_by_others: set[int]) -> None:
+        """Reservations: a car clear of its intersection gives its connector back; the first car
+        of a lane near its end asks for its next connector, granted when no conflicting one is
+        held (by a car or the ego). A car without one stops at the stop line: ``ahead``'s gap and
+        leader speed become the stop line's."""
+        net, reserved = self.network, self.reserved.tolist()
+        on_road = net.is_road_lane
         changed = False
         if self._holding:
             self._holding = max(reserved) >= 0
-            entries, clear_s = net.plain_connector_entry, 0.5 * CAR_LENGTH + 1.0
-            for i, r in enumerate(reserved):
-                if r >= 0 and on_road[lane[i]] and lane[i] != entries[r] and s[i] > clear_s:
+            entries, clear_s = net.connector_entries, 0.5 * CAR_LENGTH + 1.0
+            for i, held in enumerate(reserved):
+                if held >= 0 and on_road[lanes[i]] and lanes[i] != entries[held] and s[i] > clear_s:
                     reserved[i] = -1
                     changed = True
-        held = None
-        for i in range(n):
-            v = speed[i]
-            if (on_road[lane[i]] and reserved[i] < 0 and first_in_lane[i]
-                    and remaining[i] < max(12.0, v * v * (0.5 / IDM_COMFORT_BRAKING) + 8.0)):
-                if held is None:
-                    held = {r for r in reserved if r >= 0} | held_by_others
-                wanted = next_lane[i]
-                if not (net.conflicts[wanted] & held):
+        taken: set[int] | None = None
+        for i in range(self.count):
+            asking_distance = max(12.0, speeds[i] * speeds[i] * (0.5 / IDM_COMFORT_BRAKING) + 8.0)
+            if (on_road[lanes[i]] and reserved[i] < 0 and ahead.first_in_lane[i]
+                    and ahead.remaining[i] < asking_distance):
+                if taken is None:
+                    taken = {held for held in reserved if held >= 0} | held_by_others
+                wanted = next_lanes[i]
+                if not (net.conflicts[wanted] & taken):
                     reserved[i] = wanted
-                    held.add(wanted)
+                    taken.add(wanted)
                     self._holding = True
-        if changed or held is not None:
+        if changed or taken is not None:
             self.reserved[:] = reserved
-
-        # stop lines, curves, and the Intelligent Driver Model (see ``idm_acceleration``)
         stop_line = 0.5 * CAR_LENGTH + STOP_LINE
-        gain = 0.5 / math.sqrt(IDM_ACCELERATION * IDM_COMFORT_BRAKING)
-        desired_speed = self.desired_speed.tolist()
-        wanted_gaps, ratios = [], []
-        for i in range(n):
-            rem, li, v = remaining[i], lane[i], speed[i]
-            g, vl = gap[i], leader_speed[i]
-            if on_road[li] and reserved[i] < 0 and rem - stop_line < g:
-                g, vl = rem - stop_line, 0.0
-            # (comparisons written out: each picks what min() / max() would, ties included)
-            limit = limits[li]
-            if rem < 25.0:
-                next_limit = limits[next_lane[i]]
-                if next_limit < limit:
-                    limit = next_limit
-            wanted = v * (IDM_TIME_GAP + (v - vl) * gain)
-            if not wanted > 0.0:
-                wanted = 0.0
-            if 0.1 > g:
-                g = 0.1
-            wanted_gaps.append((IDM_MIN_GAP + wanted) / g)
-            desired = desired_speed[i]
-            if limit < desired:
-                desired = limit
-            if 0.1 > desired:
-                desired = 0.1
-            ratios.append(v / desired)
-        free = (np.array(ratios) ** 4).tolist()  # numpy's power, as ``idm_acceleration``'s
-        new_s, new_speed = [], []
-        half_dt = 0.5 * dt
-        past_end = False
-        for i in range(n):
-            v, w = speed[i], wanted_gaps[i]
-            acceleration = IDM_ACCELERATION * (1.0 - free[i] - w * w)
-            if -IDM_MAX_BRAKING > acceleration:
-                acceleration = -IDM_MAX_BRAKING
-            if IDM_ACCELERATION < acceleration:
-                acceleration = IDM_ACCELERATION
-            v1 = v + acceleration * dt
-            if 0.0 > v1:
-                v1 = 0.0
-            new_speed.append(v1)
-            s1 = s[i] + half_dt * (v + v1)
-            new_s.append(s1)
-            if s1 > lengths[lane[i]]:
-                past_end = True
-        self.s = np.array(new_s)
-        self.speed = np.array(new_speed)
-        if past_end:
+        for i in range(self.count):
+            to_stop_line = ahead.remaining[i] - stop_line
+            if on_road[lanes[i]] and reserved[i] < 0 and to_stop_line < ahead.gap[i]:
+                ahead.gap[i], ahead.leader_speed[i] = to_stop_line, 0.0
+
+    def _desired_speeds(self, lanes: list[int], next_lanes: list[int], remaining: list[float]) -> np.ndarray:
+        """Each car's desired speed, slowed for curves: this lane's comfortable speed, and the
+        next lane's within 25 m of it."""
+        limits = self.network.speed_limits
+        desired = []
+        for lane, next_lane, to_end, own in zip(lanes, next_lanes, remaining, self.desired_speed.tolist(),
+                                                strict=True):
+            limit = min(limits[lane], limits[next_lane]) if to_end < 25.0 else limits[lane]
+            desired.append(min(own, limit))
+        return np.array(desired)
+
+    def _move(self, dt: float, acceleration: np.ndarray, rng: np.random.Generator) -> None:
+        """Constant acceleration over ``dt`` (speeds stop at 0), then onto the next lanes."""
+        new_speed = np.maximum(self.speed + acceleration * dt, 0.0)
+        self.s = self.s + (0.5 * dt) * (self.speed + new_speed)
+        self.speed = new_speed
+        if (self.s > self.network.lane_lengths[self.lane]).any():
             self._advance_lanes(rng)
         self._update_poses()
-        return self.poses
 
     def _advance_lanes(self, rng: np.random.Generator) -> None:
         net = self.network
@@ -335,16 +252,6 @@ class Traffic:
                 else:
                     self.lane[i] = self.next_lane[i]
                     self.next_lane[i] = net.lanes[int(self.lane[i])].successors[0]
-
-    def _release(self) -> None:
-        """A car gives its reservation back once it is clear of the intersection."""
-        net = self.network
-        held = self.reserved >= 0
-        self._holding = bool(held.any())
-        approach = np.where(held, net.connector_entry[np.maximum(self.reserved, 0)], -2)
-        clear = held & ~net.is_connector[self.lane] & (self.lane != approach)
-        clear &= self.s > 0.5 * CAR_LENGTH + 1.0
-        self.reserved[clear] = -1
 
     def corners(self) -> np.ndarray:
         """(N, 4, 2) outline corners of the cars."""

@@ -32,10 +32,10 @@ HIGH_RAY_FILTER = pymunk.ShapeFilter(mask=pymunk.ShapeFilter.ALL_MASKS() ^ CATEG
 
 # pymunk's Body property setters, called directly: ``body.velocity = v`` goes through pymunk's
 # Python-level ``__setattr__`` (a typing mixin) first, which costs about as much as the setter
-_SET_POSITION = pymunk.Body.position.fset
-_SET_VELOCITY = pymunk.Body.velocity.fset
-_SET_ANGLE = pymunk.Body.angle.fset
-_SET_ANGULAR_VELOCITY = pymunk.Body.angular_velocity.fset
+_SET_POSITION = pymunk.Body.__dict__["position"].fset
+_SET_VELOCITY = pymunk.Body.__dict__["velocity"].fset
+_SET_ANGLE = pymunk.Body.__dict__["angle"].fset
+_SET_ANGULAR_VELOCITY = pymunk.Body.__dict__["angular_velocity"].fset
 
 KERB_RADIUS = 0.0  # [m] kerbs are lines: the LIDAR backends then agree exactly
 CELL_SIZE = 10.0  # [m] of the grid that culls scenery segments around the LIDAR
@@ -69,10 +69,10 @@ class World:
             shape.filter = pymunk.ShapeFilter(categories=CATEGORY[KERB])
             scenery.append(shape)
         for box in network.buildings:
-            shape = pymunk.Poly(static, [tuple(p) for p in box])
-            shape.collision_type = BUILDING
-            shape.filter = pymunk.ShapeFilter(categories=CATEGORY[BUILDING])
-            scenery.append(shape)
+            poly = pymunk.Poly(static, [tuple(p) for p in box])
+            poly.collision_type = BUILDING
+            poly.filter = pymunk.ShapeFilter(categories=CATEGORY[BUILDING])
+            scenery.append(poly)
         self.space.add(*scenery)
 
         mass = 1500.0
@@ -90,7 +90,7 @@ class World:
         self.collision: str | None = None
         for kind in (KERB, BUILDING, VEHICLE, WALKER):
             self.space.on_collision(EGO, kind, begin=self._on_ego_contact, data=KIND_NAMES[kind])
-        self._cell_tables: dict[float, tuple[np.ndarray, list[np.ndarray]]] = {}
+        self._cell_tables: dict[tuple[float, bool], tuple[tuple[int, int], list[np.ndarray]]] = {}
 
     def _kinematic(self, shape: pymunk.Shape, kind: int) -> pymunk.Body:
         body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
@@ -147,7 +147,7 @@ class World:
             space_step(h)
             angle = body.angle
         x, y = body.position
-        ego.x, ego.y, ego.heading = x, y, wrap_angle(angle)
+        ego.x, ego.y, ego.heading = x, y, float(wrap_angle(angle))
         return self.collision
 
     def _sync(self, bodies: list[pymunk.Body], parked: list[bool], pose_from: np.ndarray,
