@@ -1,9 +1,11 @@
-"""Plane geometry of the driving world, in one place: angles, boxes, point-to-segment distances
-and ray casting against segments. Pure numpy, nothing of the world's state."""
+"""Plane geometry of the driving world, in one place: angles, boxes, point-to-segment distances,
+ray casting against segments, and the grid of cells that finds the segments near a point. Pure
+numpy, nothing of the world's state."""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -106,3 +108,41 @@ def cast_rays(origin: tuple[float, float], first_angle: float, n_rays: int, max_
     np.divide(num, den, out=t, where=num * den > 0.0)
     np.minimum.at(out, ray, t)
     return out
+
+
+class CellGrid:
+    """A grid of square cells over a town's bounds that keeps, per cell, the rows of a table
+    (segments, walls) that can matter to a point anywhere in the cell: those whose segment comes
+    within ``reach`` of the cell's centre plus half its diagonal. A point outside the bounds
+    takes the nearest edge cell.
+
+    :param bounds: (x0, y0, x1, y1) [m].
+    :param size: [m] side of a cell.
+    :param segments: (S, 4) x0 y0 x1 y1 of each row's segment.
+    :param reach: [m] how far from a point a segment still matters.
+    :param rows: (S, K) what to keep per cell (default: the segments themselves).
+    """
+
+    def __init__(self, bounds: Sequence[float], size: float, segments: np.ndarray, reach: float,
+                 rows: np.ndarray | None = None) -> None:
+        x0, y0, x1, y1 = (float(b) for b in bounds)
+        self.x0, self.y0, self.size = x0, y0, size
+        self.nx = int(math.ceil((x1 - x0) / size))
+        self.ny = int(math.ceil((y1 - y0) / size))
+        centres = np.stack(np.meshgrid(x0 + (np.arange(self.nx) + 0.5) * size,
+                                       y0 + (np.arange(self.ny) + 0.5) * size), axis=-1)
+        distance = point_segment_distance(centres.reshape(-1, 2), segments)
+        table = segments if rows is None else rows
+        limit = reach + size / math.sqrt(2)
+        #: per cell, row-major from (x0, y0): the rows of ``rows`` within reach
+        self.cells: list[np.ndarray] = [table[row <= limit] for row in distance]
+
+    def index(self, x: float, y: float) -> int:
+        """The cell of the point (x, y), the nearest edge cell outside the bounds."""
+        i = min(max(int((x - self.x0) // self.size), 0), self.nx - 1)
+        j = min(max(int((y - self.y0) // self.size), 0), self.ny - 1)
+        return j * self.nx + i
+
+    def at(self, x: float, y: float) -> np.ndarray:
+        """The rows kept for the cell of (x, y)."""
+        return self.cells[self.index(x, y)]

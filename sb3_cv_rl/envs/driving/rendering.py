@@ -9,16 +9,18 @@ then draws the moving things on top.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 
 import cv2
 import numpy as np
 
-from sb3_cv_rl.envs.driving.geometry import point_segment_distance
+from sb3_cv_rl.envs.driving.geometry import CellGrid
 from sb3_cv_rl.envs.driving.road import SIDEWALK_WIDTH, RoadNetwork
 
 SHIFT = 3  # sub-pixel bits of cv2 polygon coordinates
+TOWN_CACHE_SIZE = 8  # towns whose raster and walls are kept (random towns: one per reset)
 SCALE = 1 << SHIFT
 
 # colours (RGB)
@@ -115,12 +117,11 @@ class MapRaster:
                          [0.0, 0.0, 1.0]])
 
 
+@functools.lru_cache(maxsize=TOWN_CACHE_SIZE)
 def map_raster(network: RoadNetwork, metres_per_pixel: float) -> MapRaster:
-    """The network's raster at this resolution, drawn once and kept on the network."""
-    cache = network.__dict__.setdefault("_rasters", {})
-    if metres_per_pixel not in cache:
-        cache[metres_per_pixel] = MapRaster(network, metres_per_pixel)
-    return cache[metres_per_pixel]
+    """The town's raster at this resolution: drawn once per town and resolution (the few most
+    recent are kept, so the envs of one process that share a fixed town share its raster)."""
+    return MapRaster(network, metres_per_pixel)
 
 
 def _dashes(line: np.ndarray, dash: float, gap: float) -> list[np.ndarray]:
@@ -453,43 +454,31 @@ class Walls:
         self.colour = (np.array(BUILDING_COLOUR)[None, :] * shade[:, None]).astype(np.uint8)
         self.box = np.repeat(np.arange(len(boxes)), 4)  # the building of each wall
         self.offset = np.sum(self.normal * self.ends[:, :2], axis=1)  # normal . point on the wall
-        x0, y0, x1, y1 = network.bounds
-        self.x0, self.y0 = x0, y0
-        self.nx = int(math.ceil((x1 - x0) / self.CELL))
-        self.ny = int(math.ceil((y1 - y0) / self.CELL))
-        centres = np.stack(np.meshgrid(x0 + (np.arange(self.nx) + 0.5) * self.CELL,
-                                       y0 + (np.arange(self.ny) + 0.5) * self.CELL), axis=-1)
-        distance = point_segment_distance(centres.reshape(-1, 2), self.ends)
-        limit = reach + self.CELL / math.sqrt(2)
         # one row per wall: x0 y0 x1 y1, outward normal, normal . point, height, box, colour, 1
         self.table = np.concatenate([self.ends, self.normal, self.offset[:, None], self.height[:, None],
                                      self.box[:, None], self.colour, np.ones((len(self.ends), 1))], axis=1)
-        # per cell, the walls within reach that a camera somewhere in the cell can be in front
-        # of (a wall with the whole cell behind its plane never faces the camera). Edge cells
-        # also stand for the places beyond the grid, so they keep every wall within reach.
-        self.cells = []
-        for index, row in enumerate(distance):
-            rows = self.table[row <= limit]
-            i, j = index % self.nx, index // self.nx
-            if 0 < i < self.nx - 1 and 0 < j < self.ny - 1:
-                cx0, cy0 = x0 + i * self.CELL, y0 + j * self.CELL
-                corners = np.array([[cx0, cy0], [cx0 + self.CELL, cy0], [cx0, cy0 + self.CELL],
-                                    [cx0 + self.CELL, cy0 + self.CELL]])
-                rows = rows[(corners @ rows[:, 4:6].T - rows[:, 6]).max(axis=0) > -1e-6]
-            self.cells.append(rows)
+        self.grid = grid = CellGrid(network.bounds, self.CELL, self.ends, reach, rows=self.table)
+        # per cell, only the walls that a camera somewhere in the cell can be in front of (a wall
+        # with the whole cell behind its plane never faces the camera). Edge cells also stand
+        # for the places beyond the grid, so they keep every wall within reach.
+        for index, rows in enumerate(grid.cells):
+            i, j = index % grid.nx, index // grid.nx
+            if 0 < i < grid.nx - 1 and 0 < j < grid.ny - 1:
+                cx0, cy0 = grid.x0 + i * grid.size, grid.y0 + j * grid.size
+                corners = np.array([[cx0, cy0], [cx0 + grid.size, cy0], [cx0, cy0 + grid.size],
+                                    [cx0 + grid.size, cy0 + grid.size]])
+                grid.cells[index] = rows[(corners @ rows[:, 4:6].T - rows[:, 6]).max(axis=0) > -1e-6]
 
     def near(self, x: float, y: float) -> np.ndarray:
         """The rows of :attr:`table` (walls) that can be within ``reach`` of (x, y)."""
-        i = min(max(int((x - self.x0) // self.CELL), 0), self.nx - 1)
-        j = min(max(int((y - self.y0) // self.CELL), 0), self.ny - 1)
-        return self.cells[j * self.nx + i]
+        return self.grid.at(x, y)
 
 
+@functools.lru_cache(maxsize=TOWN_CACHE_SIZE)
 def walls_of(network: RoadNetwork) -> Walls:
-    """The network's :class:`Walls`, made once and kept on the network."""
-    if "_walls" not in network.__dict__:
-        network.__dict__["_walls"] = Walls(network)
-    return network.__dict__["_walls"]
+    """The town's :class:`Walls`: made once per town (the few most recent towns are kept, so the
+    envs of one process that share a fixed town share its walls)."""
+    return Walls(network)
 
 
 def panel(views: list[np.ndarray], size: int) -> np.ndarray:

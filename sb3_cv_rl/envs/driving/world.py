@@ -17,7 +17,7 @@ import math
 import numpy as np
 import pymunk
 
-from sb3_cv_rl.envs.driving.geometry import cast_rays, point_segment_distance, wrap_angle
+from sb3_cv_rl.envs.driving.geometry import CellGrid, cast_rays, wrap_angle
 from sb3_cv_rl.envs.driving.road import RoadNetwork
 from sb3_cv_rl.envs.driving.vehicles import CAR_LENGTH, CAR_WIDTH, WALKER_RADIUS, EgoVehicle
 
@@ -90,7 +90,7 @@ class World:
         self.collision: str | None = None
         for kind in (KERB, BUILDING, VEHICLE, WALKER):
             self.space.on_collision(EGO, kind, begin=self._on_ego_contact, data=KIND_NAMES[kind])
-        self._cell_tables: dict[tuple[float, bool], tuple[tuple[int, int], list[np.ndarray]]] = {}
+        self._grids: dict[tuple[float, bool], CellGrid] = {}  # by (max_range, kerbs)
 
     def _kinematic(self, shape: pymunk.Shape, kind: int) -> pymunk.Body:
         body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
@@ -180,28 +180,12 @@ class World:
     def nearby_segments(self, x: float, y: float, max_range: float, kerbs: bool = True) -> np.ndarray:
         """(S, 4) scenery segments (buildings, and kerbs if ``kerbs``) that can be within
         ``max_range`` of (x, y)."""
-        key = (max_range, kerbs)
-        table = self._cell_tables.get(key)
-        if table is None:
+        grid = self._grids.get((max_range, kerbs))
+        if grid is None:
             segments = self.segments if kerbs else self.segments[self.segment_kinds == BUILDING]
-            table = self._cell_tables[key] = self._build_cells(segments, max_range)
-        shape, cells = table
-        x0, y0 = self.network.bounds[:2]
-        i = min(max(int((x - x0) // CELL_SIZE), 0), shape[1] - 1)
-        j = min(max(int((y - y0) // CELL_SIZE), 0), shape[0] - 1)
-        return cells[j * shape[1] + i]
-
-    def _build_cells(self, segments: np.ndarray, max_range: float
-                     ) -> tuple[tuple[int, int], list[np.ndarray]]:
-        x0, y0, x1, y1 = self.network.bounds
-        nx, ny = int(math.ceil((x1 - x0) / CELL_SIZE)), int(math.ceil((y1 - y0) / CELL_SIZE))
-        cx = x0 + (np.arange(nx) + 0.5) * CELL_SIZE
-        cy = y0 + (np.arange(ny) + 0.5) * CELL_SIZE
-        centres = np.stack(np.meshgrid(cx, cy), axis=-1).reshape(-1, 2)
-        d = point_segment_distance(centres, segments)
-        reach = max_range + CELL_SIZE / math.sqrt(2) + 1e-6
-        cells = [segments[row <= reach] for row in d]
-        return (ny, nx), cells
+            grid = self._grids[max_range, kerbs] = CellGrid(self.network.bounds, CELL_SIZE, segments,
+                                                            max_range + 1e-6)
+        return grid.at(x, y)
 
     def cast_rays(self, origin: tuple[float, float], first_angle: float, n_rays: int, max_range: float,
                   agent_segments: np.ndarray, kerbs: bool = True, backend: str = "numpy") -> np.ndarray:
