@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from sb3_cv_rl.envs.driving import DrivingEnv
-from sb3_cv_rl.envs.driving.geometry import box_corners, cast_rays, point_segment_distance, wrap_angle
+from sb3_cv_rl.envs.driving.geometry import CellGrid, box_corners, cast_rays, wrap_angle
 from sb3_cv_rl.envs.driving.road import grid_town, loop_town, random_town
 from sb3_cv_rl.envs.driving.route import Route, heading_error
 from sb3_cv_rl.envs.driving.vehicles import CAR_LENGTH, CAR_WIDTH
@@ -107,20 +107,17 @@ def test_dashcam_sees_the_same_with_every_wall_within_reach():
     env = DrivingEnv(observations=("camera",), number_of_vehicles=5)
     env.reset(seed=3)
     walls = env._simulation.walls
-    centres = np.stack(np.meshgrid(walls.x0 + (np.arange(walls.nx) + 0.5) * walls.CELL,
-                                   walls.y0 + (np.arange(walls.ny) + 0.5) * walls.CELL), axis=-1)
-    distance = point_segment_distance(centres.reshape(-1, 2), walls.ends)
-    within_reach = [walls.table[row <= 50.0 + walls.CELL / math.sqrt(2)] for row in distance]
-    pruned = walls.cells
+    within_reach = CellGrid(env._simulation.network.bounds, walls.CELL, walls.ends, 50.0, rows=walls.table).cells
+    pruned = walls.grid.cells
     assert sum(map(len, pruned)) < 0.8 * sum(map(len, within_reach))  # it leaves some out
     rng = np.random.default_rng(0)
     for _ in range(150):
         observation, _, terminated, truncated, _ = env.step(int(rng.integers(9)))
-        walls.cells = within_reach
+        walls.grid.cells = within_reach
         try:
             expected = env.sensors["camera"].observe(env._last_scene)
         finally:
-            walls.cells = pruned
+            walls.grid.cells = pruned
         assert np.array_equal(observation["camera"], expected)
         if terminated or truncated:
             env.reset()
