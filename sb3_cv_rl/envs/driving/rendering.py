@@ -21,6 +21,16 @@ from sb3_cv_rl.envs.driving.road import SIDEWALK_WIDTH, RoadNetwork
 
 SHIFT = 3  # sub-pixel bits of cv2 polygon coordinates
 TOWN_CACHE_SIZE = 8  # towns whose raster and walls are kept (random towns: one per reset)
+
+# The columns of a face row (``Walls.table``, ``_box_faces``): its ground segment x0 y0 x1 y1, its
+# outward normal, normal . a point on it, its height, its box id, its colour, and a constant 1.
+FACE_ENDS, FACE_NORMAL, FACE_OFFSET, FACE_HEIGHT, FACE_BOX, FACE_COLOUR, FACE_ONE = (
+    slice(0, 4), slice(4, 6), 6, 7, 8, slice(9, 12), 12)
+FACE_COLUMNS = 13
+# The columns of ``faces @ Dashcam._cull`` (see ``Dashcam._draw_faces``): the eight tests at each
+# end, both ends' offsets to the right and depths, and the numerators of the quad's corners.
+CULL_TESTS_END0, CULL_TESTS_END1, CULL_OFFSETS, CULL_DEPTHS, CULL_NUMERATORS = (
+    slice(0, 8), slice(8, 16), slice(16, 18), slice(18, 20), slice(20, 28))
 SCALE = 1 << SHIFT
 
 # colours (RGB)
@@ -231,21 +241,27 @@ class Dashcam:
         g = self._ground_below_haze
         self._ground_terms = (float(g[0, 0]), float(g[0, 2]), float(g[1, 2]), float(g[2, 2]))
         self._slope = width / 2 / self.focal + 0.05  # of the field of view's sides, with a margin
-        # the face culling matrix (see ``_draw_faces``): rows are the columns of Walls.table,
-        # the entries that depend on the pose are rewritten each frame. Columns 0-7 and 8-15
-        # are the two ends' tests (the last three of each always pass: a constant 1), 16-17
-        # the ends' offsets to the right, 18-19 their depths, 20-27 the numerators of the face's
-        # quad corners in fixed point (each to be divided by its end's depth): bottom of end 0
-        # (u, v), bottom of end 1, top of end 1, top of end 0.
-        self._cull = np.zeros((13, 28))
-        ends = [(0, 1, 12), (2, 3, 12)]
-        entries = [(r, c) for end in (0, 1) for c, rows in zip(range(8 * end, 8 * end + 5),
-                   [ends[end]] * 4 + [(4, 5, 6)]) for r in rows]
-        entries += [(r, c + end) for c in (16, 18) for end in (0, 1) for r in ends[end]]
-        entries += [(r, c) for c, end in zip(range(20, 28), _QUAD_ENDS.repeat(2)) for r in ends[end]]
+        # the face culling matrix (see ``_draw_faces``): its rows are the FACE_ columns, its
+        # columns the CULL_ ones; the entries that depend on the pose are rewritten each frame.
+        # Each end has eight tests (the last three always pass: a constant 1); the numerators
+        # are the face's quad corners in fixed point (each to be divided by its end's depth):
+        # bottom of end 0 (u, v), bottom of end 1, top of end 1, top of end 0.
+        self._cull = np.zeros((FACE_COLUMNS, CULL_NUMERATORS.stop))
+        end_rows = [(0, 1, FACE_ONE), (2, 3, FACE_ONE)]  # an end's x, y and the constant 1
+        facing_rows = (FACE_NORMAL.start, FACE_NORMAL.start + 1, FACE_OFFSET)
+        entries = [(row, column) for end, tests in enumerate((CULL_TESTS_END0, CULL_TESTS_END1))
+                   for column, rows in zip(range(tests.start, tests.start + 5), [end_rows[end]] * 4 + [facing_rows])
+                   for row in rows]
+        entries += [(row, first + end) for first in (CULL_OFFSETS.start, CULL_DEPTHS.start) for end in (0, 1)
+                    for row in end_rows[end]]
+        entries += [(row, column) for column, end in zip(range(CULL_NUMERATORS.start, CULL_NUMERATORS.stop),
+                                                         _QUAD_ENDS.repeat(2)) for row in end_rows[end]]
         self._cull_entries = np.ravel_multi_index(np.array(entries).T, self._cull.shape)
-        self._cull[12, [5, 6, 7, 13, 14, 15]] = 1.0
-        self._cull[7, [25, 27]] = -SCALE * self.focal  # a top's v: (mount height - height) f / z
+        always = [column for tests in (CULL_TESTS_END0, CULL_TESTS_END1)
+                  for column in range(tests.stop - 3, tests.stop)]
+        self._cull[FACE_ONE, always] = 1.0
+        top_v = [CULL_NUMERATORS.start + 5, CULL_NUMERATORS.start + 7]
+        self._cull[FACE_HEIGHT, top_v] = -SCALE * self.focal  # a top's v: (mount height - height) f / z
 
     def pose(self, x: float, y: float, heading: float) -> tuple[float, float, float, float, float, float]:
         """Camera position (x, y), forward (fx, fy) and right (rx, ry) vectors for an ego pose."""
@@ -320,12 +336,12 @@ class Dashcam:
             *self._numerators(fx, fy, rx, ry, xc, zc))
         culled = faces @ self._cull
         tests = culled > 0.0
-        passed = tests[:, :8] | tests[:, 8:16]  # (F, 8): each test passed by one end or the other
+        passed = tests[:, CULL_TESTS_END0] | tests[:, CULL_TESTS_END1]  # (F, 8): each test passed at one end
         keep = np.flatnonzero(passed.all(axis=1))
         if len(keep) == 0:
             return
         culled, faces = culled.take(keep, axis=0), faces.take(keep, axis=0)
-        x, z = culled[:, 16:18], culled[:, 18:20]  # (K, 2) offset to the right and depth of both ends
+        x, z = culled[:, CULL_OFFSETS], culled[:, CULL_DEPTHS]  # (K, 2) offset to the right, depth: both ends
         # quad corners: bottom of end 0, bottom of end 1, top of end 1, top of end 0, in fixed
         # point (pixels times SCALE); (ufuncs here and below instead of ndarray.any and np.clip:
         # those add a Python wrapper)
@@ -340,9 +356,9 @@ class Dashcam:
             quads = np.empty((len(z), 4, 2))
             np.multiply(x.take(_QUAD_ENDS, axis=1), w, out=quads[:, :, 0])
             quads[:, :, 0] += (self.cx - 0.5) * SCALE
-            quads[:, :, 1] = (self.mount_height - faces[:, 7:8] * _QUAD_TOP) * w + (self.cy - 0.5) * SCALE
+            quads[:, :, 1] = (self.mount_height - faces[:, FACE_HEIGHT, None] * _QUAD_TOP) * w + (self.cy - 0.5) * SCALE
         else:  # the numerators from the matrix product, over their ends' depths
-            quads = (culled[:, 20:28] / culled.take(_QUAD_DEPTHS, axis=1)).reshape(-1, 4, 2)
+            quads = (culled[:, CULL_NUMERATORS] / culled.take(_QUAD_DEPTHS, axis=1)).reshape(-1, 4, 2)
         # faces seen edge-on (less than half a pixel wide) cover no pixel
         wide = (np.abs(quads[:, 1, 0] - quads[:, 0, 0]) > 0.5 * SCALE).nonzero()[0]
         if len(wide) == 0:
@@ -354,24 +370,24 @@ class Dashcam:
         if len(wide) < len(z):
             quads, distance = quads.take(wide, axis=0), distance.take(wide)
             faces = faces.take(wide, axis=0)
-        boxes = faces[:, 8].astype(np.int64).tolist()
-        colours = faces[:, 9:12].astype(np.uint8).tolist()
+        boxes = faces[:, FACE_BOX].astype(np.int64).tolist()
+        colours = faces[:, FACE_COLOUR].astype(np.uint8).tolist()
         # far boxes first (by their nearest face), each box's faces together, in table order
         nearest: dict[int, float] = {}
-        for b, d in zip(boxes, distance.tolist()):
-            if b not in nearest or d < nearest[b]:
-                nearest[b] = d
-        keys = [(-nearest[b], b) for b in boxes]
+        for box, box_distance in zip(boxes, distance.tolist(), strict=True):
+            if box not in nearest or box_distance < nearest[box]:
+                nearest[box] = box_distance
+        keys = [(-nearest[box], box) for box in boxes]
         order = sorted(range(len(boxes)), key=keys.__getitem__)
         last = len(order) - 1
-        for n, k in enumerate(order):
-            cv2.fillConvexPoly(image, quads[k], colours[k], cv2.LINE_8, SHIFT)
-            b = boxes[k]
-            if b < 0 and movers is not None and (n == last or boxes[order[n + 1]] != b):
-                i = -1 - b  # a mover: its top after its sides
+        for position, face in enumerate(order):
+            cv2.fillConvexPoly(image, quads[face], colours[face], cv2.LINE_8, SHIFT)
+            box = boxes[face]
+            if box < 0 and movers is not None and (position == last or boxes[order[position + 1]] != box):
+                mover = -1 - box  # a mover: its top after its sides
                 corners, heights, colours_in = movers
-                top = tuple(min(255, int(c * 1.15) + 10) for c in colours_in[i].tolist())
-                self._draw_top(image, pose, corners[i].tolist(), float(heights[i]), top)
+                top = tuple(min(255, int(c * 1.15) + 10) for c in colours_in[mover].tolist())
+                self._draw_top(image, pose, corners[mover].tolist(), float(heights[mover]), top)
 
     def _numerators(self, fx: float, fy: float, rx: float, ry: float, xc: float, zc: float
                     ) -> tuple[float, ...]:
@@ -404,26 +420,27 @@ class Dashcam:
 _MOVER_SHADE = np.array([1.0, 0.75, 0.9, 0.75])  # front, right side, back, left side
 _QUAD_ENDS = np.array([0, 1, 1, 0])  # which end of a face each corner of its quad is at
 _QUAD_TOP = np.array([0.0, 0.0, 1.0, 1.0])  # which corners are at the face's top
-_QUAD_DEPTHS = 18 + _QUAD_ENDS.repeat(2)  # the culled column of the depth of each quad number
+_QUAD_DEPTHS = CULL_DEPTHS.start + _QUAD_ENDS.repeat(2)  # the culled column of each quad number's depth
 
 
 def _box_faces(corners: np.ndarray, heights: np.ndarray, colours: np.ndarray, ids: np.ndarray
                ) -> np.ndarray:
     """Faces of clockwise boxes (K, 4, 2) as rows of :attr:`Walls.table` (box ids -1 - ids)."""
-    out = np.empty((len(corners), 4, 13))
+    out = np.empty((len(corners), 4, FACE_COLUMNS))
     out[:, :, 0:2] = corners
-    nxt = out[:, :, 2:4]
-    nxt[...] = corners.take(_NEXT_INDEX, axis=1)
-    edge = nxt - corners
-    ex, ey = edge[:, :, 0], edge[:, :, 1]
-    length = np.maximum(np.hypot(ex, ey), 1e-9)
-    out[:, :, 4], out[:, :, 5] = -ey / length, ex / length  # clockwise: outward is to the left
-    out[:, :, 6] = out[:, :, 4] * corners[:, :, 0] + out[:, :, 5] * corners[:, :, 1]
-    out[:, :, 7] = heights[:, None]
-    out[:, :, 8] = (-1 - ids)[:, None]
-    out[:, :, 9:12] = colours[:, None, :] * _MOVER_SHADE[None, :, None]
-    out[:, :, 12] = 1.0
-    return out.reshape(-1, 13)
+    following = out[:, :, 2:4]
+    following[...] = corners.take(_NEXT_INDEX, axis=1)
+    edge = following - corners
+    edge_x, edge_y = edge[:, :, 0], edge[:, :, 1]
+    length = np.maximum(np.hypot(edge_x, edge_y), 1e-9)
+    normal_x, normal_y = FACE_NORMAL.start, FACE_NORMAL.start + 1
+    out[:, :, normal_x], out[:, :, normal_y] = -edge_y / length, edge_x / length  # clockwise: outward is left
+    out[:, :, FACE_OFFSET] = out[:, :, normal_x] * corners[:, :, 0] + out[:, :, normal_y] * corners[:, :, 1]
+    out[:, :, FACE_HEIGHT] = heights[:, None]
+    out[:, :, FACE_BOX] = (-1 - ids)[:, None]
+    out[:, :, FACE_COLOUR] = colours[:, None, :] * _MOVER_SHADE[None, :, None]
+    out[:, :, FACE_ONE] = 1.0
+    return out.reshape(-1, FACE_COLUMNS)
 
 
 _NEXT = [1, 2, 3, 0]  # the next corner of a box
@@ -467,7 +484,8 @@ class Walls:
                 cx0, cy0 = grid.x0 + i * grid.size, grid.y0 + j * grid.size
                 corners = np.array([[cx0, cy0], [cx0 + grid.size, cy0], [cx0, cy0 + grid.size],
                                     [cx0 + grid.size, cy0 + grid.size]])
-                grid.cells[index] = rows[(corners @ rows[:, 4:6].T - rows[:, 6]).max(axis=0) > -1e-6]
+                facing = (corners @ rows[:, FACE_NORMAL].T - rows[:, FACE_OFFSET]).max(axis=0) > -1e-6
+                grid.cells[index] = rows[facing]
 
     def near(self, x: float, y: float) -> np.ndarray:
         """The rows of :attr:`table` (walls) that can be within ``reach`` of (x, y)."""
