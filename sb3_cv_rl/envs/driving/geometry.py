@@ -85,7 +85,7 @@ def cast_rays(origin: tuple[float, float], first_angle: float, n_rays: int, max_
     k0 = np.ceil(start / step)
     counts = (np.floor((start + np.abs(span)) / step) - k0 + 1).astype(np.int64)
     np.maximum(counts, 0, out=counts)
-    ends_count = np.add.accumulate(counts)  # (the ufunc: ndarray.cumsum and .sum add a wrapper)
+    ends_count = np.add.accumulate(counts)
     total = int(ends_count[-1])
     if total == 0:
         return out

@@ -343,8 +343,7 @@ class Dashcam:
         culled, faces = culled.take(keep, axis=0), faces.take(keep, axis=0)
         x, z = culled[:, CULL_OFFSETS], culled[:, CULL_DEPTHS]  # (K, 2) offset to the right, depth: both ends
         # quad corners: bottom of end 0, bottom of end 1, top of end 1, top of end 0, in fixed
-        # point (pixels times SCALE); (ufuncs here and below instead of ndarray.any and np.clip:
-        # those add a Python wrapper)
+        # point (pixels times SCALE)
         if np.logical_or.reduce(z < near, axis=None):  # clip to the near plane, then project
             z0, z1, x0, x1 = z[:, 0], z[:, 1], x[:, 0], x[:, 1]
             with np.errstate(divide="ignore", invalid="ignore"):

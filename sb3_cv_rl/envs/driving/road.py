@@ -334,7 +334,7 @@ class RoadNetwork:
         one array, in a few numpy calls (one row of :attr:`_point_table` per point)."""
         s = np.minimum(np.maximum(s, 0.0), self.lane_lengths[lanes])
         g = self.lane_offsets[lanes] + s
-        i = self.flat_s.searchsorted(g, side="right") - 1  # (the method: no Python wrapper)
+        i = self.flat_s.searchsorted(g, side="right") - 1
         i = np.minimum(np.maximum(i, self.lane_first_point[lanes]), self.lane_last_point[lanes] - 1)
         row = self._point_table.take(i, axis=0)
         t = (g - row[:, 3]) / row[:, 4]

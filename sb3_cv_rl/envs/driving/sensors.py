@@ -63,8 +63,7 @@ class Scene:
         self.progress = progress
         self.state = state
         self.walls = walls
-        # the lazily computed parts, made on the first use (plain attributes: a functools
-        # cached_property costs a lock per first use, and every use here is a first one)
+        # the lazily computed parts, made on the first use
         self._waypoints: np.ndarray | None = None
         self._window: EgoWindow | None = None
         self._walker_corners: np.ndarray | None = None
@@ -195,9 +194,8 @@ class LidarSensor(ImageSensor):
         self.route_width = max(1, int(round(1.0 / config.metres_per_pixel)))
         angles = np.arange(self.n_rays) * (2 * math.pi / self.n_rays)  # from the car's heading
         # ray k's end per metre, in fixed-point window pixels (col, row): forward is up (-row),
-        # the car's right is +col; the rays turn with the car, so these are fixed. Flat, col and
-        # row of each ray in turn: one-dimensional arithmetic on 2N numbers is several times
-        # faster than broadcasting over N rows of two
+        # the car's right is +col; the rays turn with the car, so these are fixed. Flat: the col
+        # and row of each ray in turn
         mpp = config.metres_per_pixel
         self._steps = (np.stack([-np.sin(angles) / mpp, -np.cos(angles) / mpp], axis=1) * SCALE).ravel()
         self._every_8th = np.arange(self.n_rays) % 8 == 0
@@ -224,7 +222,6 @@ class LidarSensor(ImageSensor):
         outline[1:] |= hit[:-1]
         outline[:-1] |= hit[1:]
         seen = np.zeros((size, size), np.uint8)
-        # (rows are picked with take(nonzero()): a boolean index of 2-D rows costs 3x more)
         cv2.fillPoly(seen, [ends.take(outline.nonzero()[0], axis=0).round().astype(np.int32)], 255,
                      cv2.LINE_8, SHIFT)
         # kerbs (channel 0) and drivable ground (1) where the rays reach (kerbs are low: the

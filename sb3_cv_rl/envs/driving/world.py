@@ -30,8 +30,7 @@ LOW_RAY_FILTER = pymunk.ShapeFilter(mask=pymunk.ShapeFilter.ALL_MASKS() ^ CATEGO
 #: What a ray from the roof hits: it passes over the kerbs.
 HIGH_RAY_FILTER = pymunk.ShapeFilter(mask=pymunk.ShapeFilter.ALL_MASKS() ^ CATEGORY[EGO] ^ CATEGORY[KERB])
 
-# pymunk's Body property setters, called directly: ``body.velocity = v`` goes through pymunk's
-# Python-level ``__setattr__`` (a typing mixin) first, which costs about as much as the setter
+# pymunk's Body property setters, called directly (docs/performance.md says why)
 _SET_POSITION = pymunk.Body.__dict__["position"].fset
 _SET_VELOCITY = pymunk.Body.__dict__["velocity"].fset
 _SET_ANGLE = pymunk.Body.__dict__["angle"].fset
