@@ -44,7 +44,7 @@ ENV_SPECS: dict[str, dict[str, Any]] = {
     f"{NAMESPACE}/Highway-v0": dict(
         # highway-env's scenarios (scenario="highway-fast-v0" by default) behind the driving
         # world's observation Dict; highway-env ends and truncates its own episodes.
-        entry_point="sb3_cv_rl.envs.highway:HighwayEnv",
+        entry_point="sb3_cv_rl.envs.highway:HighwayAdapterEnv",
     ),
 }
 

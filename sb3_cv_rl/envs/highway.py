@@ -53,7 +53,7 @@ SOLID_LINES = (2, 3)  # highway-env's LineType.CONTINUOUS and CONTINUOUS_LINE
 
 @dataclass
 class HighwayConfig:
-    """Settings of :class:`HighwayEnv`; ``config`` goes to highway-env as it is."""
+    """Settings of :class:`HighwayAdapterEnv`; ``config`` goes to highway-env as it is."""
 
     scenario: str = "highway-fast-v0"  # any highway-env id
     config: dict[str, Any] = field(default_factory=dict)  # highway-env's configuration
@@ -158,7 +158,7 @@ def _flip(points: np.ndarray) -> np.ndarray:
     return points * np.array([1.0, -1.0])
 
 
-class HighwayEnv(gym.Env):
+class HighwayAdapterEnv(gym.Env):
     """A highway-env scenario with the driving world's observation Dict (see the module's doc).
 
     Actions, reward, terminations and truncations are highway-env's: its discrete meta-actions
