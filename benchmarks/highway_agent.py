@@ -25,11 +25,13 @@ same process, alternating, medians of --repeats.
 from __future__ import annotations
 
 import json
+import os
 import statistics
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+import highway_env
 import numpy as np
 from timing import Parser, core, pin_to, positive_int, time_random_steps
 
@@ -37,6 +39,9 @@ import sb3_cv_rl
 from sb3_cv_rl.cli import _timesteps
 from sb3_cv_rl.training.trainer import EVAL_SEED_OFFSET, TrainSettings, train
 
+gym.register_envs(highway_env)
+if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+    os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")  # pygame without a screen, as the adapter does
 SCENARIO = "highway-fast-v0"
 RECIPE = {
     "policy": "MlpPolicy",
