@@ -1,8 +1,10 @@
-"""train.py's CartPole-v1 DQN preset beside rl-zoo3's DQN preset: same steps, seeds and evaluation.
+"""train.py's CartPole-v1 DQN preset beside rl-zoo3's DQN preset: same seeds and evaluation.
 
-Each run trains SB3 DQN for 50,000 steps, then plays 10 deterministic evaluation episodes
-(seeded 10,000 + seed, as train.py does). Prints per-seed mean returns, the median, the number
-of seeds that reach 475, and the median wall time of training, one torch thread each.
+Each preset trains SB3 DQN for its own number of steps (ours 100,000 with the best of periodic
+evaluations kept, as `python train.py --env CartPole-v1` does; rl-zoo3's 50,000), then plays 10
+deterministic evaluation episodes (seeded 10,000 + seed, as train.py does). Prints per-seed mean
+returns, the median, the number of seeds that reach 475, and the median wall time of training,
+one torch thread each.
 
     python benchmarks/cartpole.py              # seeds 0 1 2
     python benchmarks/cartpole.py --seeds 5
@@ -21,7 +23,7 @@ import torch
 from sb3_cv_rl.training.evaluation import evaluate
 from sb3_cv_rl.training.trainer import EVAL_SEED_OFFSET, TrainSettings, train
 
-TIMESTEPS = 50_000
+ZOO_TIMESTEPS = 50_000  # rl-zoo3's n_timesteps for CartPole-v1
 EVAL_EPISODES = 10
 SOLVED = 475
 
@@ -38,16 +40,16 @@ def run_rl_zoo(seed: int) -> tuple[float, float]:
 
     model = DQN("MlpPolicy", "CartPole-v1", seed=seed, device="cpu", verbose=0, **RL_ZOO_PRESET)
     start = time.perf_counter()
-    model.learn(TIMESTEPS)
+    model.learn(ZOO_TIMESTEPS)
     seconds = time.perf_counter() - start
     result = evaluate(model, gym.make("CartPole-v1"), EVAL_EPISODES, seed=seed + EVAL_SEED_OFFSET)
     return result.summary()["mean_return"], seconds
 
 
 def run_ours(seed: int) -> tuple[float, float]:
-    with tempfile.TemporaryDirectory() as output:
+    with tempfile.TemporaryDirectory() as output:  # the preset's steps, as train.py runs it
         summary = train(TrainSettings(env_id="CartPole-v1", seed=seed, output=output, device="cpu",
-                                      timesteps=TIMESTEPS, eval_episodes=EVAL_EPISODES, progress=False))
+                                      eval_episodes=EVAL_EPISODES, progress=False))
     return summary["mean_return"], summary["wall_time_s"]
 
 
@@ -59,8 +61,8 @@ def main() -> None:
     seeds = list(range(args.seeds))
     rows = {"train.py preset": run_ours, "rl-zoo3 preset": run_rl_zoo}
     results = {name: [runner(seed) for seed in seeds] for name, runner in rows.items()}
-    print(f"CartPole-v1, SB3 DQN, {TIMESTEPS:,} steps, {EVAL_EPISODES} deterministic evaluation episodes, "
-          f"seeds {seeds}, 1 torch thread\n")
+    print(f"CartPole-v1, SB3 DQN, each preset's steps (ours 100,000, rl-zoo3's {ZOO_TIMESTEPS:,}), "
+          f"{EVAL_EPISODES} deterministic evaluation episodes, seeds {seeds}, 1 torch thread\n")
     print("| preset | mean return per seed | median | seeds >= 475 | median train time (s) |")
     print("| --- | --- | ---: | ---: | ---: |")
     for name, pairs in results.items():

@@ -36,12 +36,12 @@ default:
   exploration_final_eps: 0.05
 
 CartPole-v1:
-  # rl-zoo3's preset with two changes that keep the last policy from collapsing (measured
-  # in benchmarks/cartpole.py): the learning rate falls linearly from 1e-3 to 0, and
-  # batches are twice as large. Some seeds still end below 475 (seed 0: 347 at 50,000
-  # steps), so the best of five periodic evaluations is kept and evaluated.
-  n_timesteps: 50000
-  eval_every: 10000
+  # rl-zoo3's preset with changes measured in benchmarks/cartpole.py: the learning rate falls
+  # linearly from 1e-3 to 0 over 100,000 steps (over rl-zoo3's 50,000, seed 0 was still
+  # learning when the rate ran out: best evaluation 407), batches are twice as large, and the
+  # best of twenty periodic evaluations is kept and evaluated.
+  n_timesteps: 100000
+  eval_every: 5000
   eval_every_episodes: 10
   policy: MlpPolicy
   learning_rate: "linear:0.001"
