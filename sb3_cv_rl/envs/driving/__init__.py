@@ -4,9 +4,11 @@ A pymunk town with traffic, seen through gym-carla's sensors (dashcam, LIDAR ima
 vector), fast enough to train the book's self-driving DQN on a laptop CPU.
 
 Modules: ``config`` (settings, the book's params), ``road`` (lanes, intersections, towns),
-``route`` (the ego's route planner), ``world`` (the pymunk space, collisions, LIDAR rays),
-``vehicles`` (bicycle model, traffic, walkers), ``sensors`` (one class per observation key),
-``rendering`` (OpenCV drawing, the render panel), ``env`` (the Gymnasium envs).
+``route`` (the ego's route planner), ``geometry`` (angles, boxes, distances, rays, the cell
+grid), ``world`` (the pymunk space, collisions, LIDAR rays), ``vehicles`` (bicycle model,
+traffic, walkers), ``simulation`` (the world, traffic, walkers and ego stepped together),
+``sensors`` (one class per observation key), ``rendering`` (OpenCV drawing, the render
+panel), ``env`` (the Gymnasium envs: simulate, observe, reward, ends).
 """
 
 from sb3_cv_rl.envs.driving.config import BOOK_PARAMS, CARLA_ONLY_KEYS, DrivingConfig
