@@ -26,8 +26,8 @@ DRIVING_TESTS = ["tests/test_driving_world.py", "tests/test_driving_env.py"]
 # (name, file, text, mutated text)
 MUTATIONS = [
     ("IDM acceleration +0.3 m/s²", "sb3_cv_rl/envs/driving/vehicles.py",
-     "return np.minimum(np.maximum(acceleration, -IDM_MAX_BRAKING), IDM_ACCELERATION)",
-     "return np.minimum(np.maximum(acceleration + 0.3, -IDM_MAX_BRAKING), IDM_ACCELERATION)"),
+     "accelerations.append(min(max(acceleration, -IDM_MAX_BRAKING), IDM_ACCELERATION))",
+     "accelerations.append(min(max(acceleration + 0.3, -IDM_MAX_BRAKING), IDM_ACCELERATION))"),
     ("traffic ignores stop lines (enters intersections without a reservation)", "sb3_cv_rl/envs/driving/vehicles.py",
      "if on_road[lanes[i]] and reserved[i] < 0 and to_stop_line < ahead.gap[i]:",
      "if False and on_road[lanes[i]] and reserved[i] < 0 and to_stop_line < ahead.gap[i]:"),

@@ -311,7 +311,7 @@ def test_traffic_cars_never_collide_with_each_other(seed):
 def test_idm_acceleration_against_hand_computed_values(speed, desired, gap, leader_speed, expected):
     from sb3_cv_rl.envs.driving.vehicles import idm_acceleration
 
-    result = idm_acceleration(np.array([speed]), np.array([desired]), np.array([gap]), np.array([leader_speed]))
+    result = idm_acceleration([speed], [desired], [gap], [leader_speed])
     assert result[0] == pytest.approx(expected, abs=1e-9)
 
 

@@ -136,54 +136,59 @@ class Traffic:
         if self.count == 0:
             return self.poses
         # a few cars each: plain Python floats, without the fixed cost of numpy calls on arrays
-        # of ten numbers; numpy where whole arrays meet (the IDM, the motion)
+        # of ten numbers
         lanes, s, speeds = self.lane.tolist(), self.s.tolist(), self.speed.tolist()
         next_lanes = self.next_lane.tolist()
         ahead = self._leaders(lanes, s, speeds, next_lanes, obstacles)
         self._right_of_way(lanes, s, speeds, next_lanes, ahead, held_by_others)
-        acceleration = idm_acceleration(self.speed, self._desired_speeds(lanes, next_lanes, ahead.remaining),
-                                        np.array(ahead.gap), np.array(ahead.leader_speed))
-        self._move(dt, acceleration, rng)
+        desired = self._desired_speeds(lanes, next_lanes, ahead.remaining)
+        acceleration = idm_acceleration(speeds, desired, ahead.gap, ahead.leader_speed)
+        self._move(dt, lanes, s, speeds, acceleration, rng)
         return self.poses
 
     def _leaders(self, lanes: list[int], s: list[float], speeds: list[float], next_lanes: list[int],
                  obstacles: tuple[np.ndarray, ...]) -> Ahead:
-        """For each car the nearest thing ahead on its path (another car or an obstacle on the
-        same lane ahead, on a lane right after this one, or on the lane after its next
-        connector), centre to centre; ties go to the lowest index (cars, then obstacles)."""
+        """For each car the nearest thing ahead on its path, centre to centre: another car or an
+        obstacle on its lane ahead of it, on a lane right after its lane, or on the lane after
+        its next connector. Ties go to the lowest index (cars, then obstacles)."""
         n = self.count
         net = self.network
         lengths, exits, successors = net.lane_length_list, net.connector_exits, net.successor_sets
-        ob_lanes = lanes + obstacles[0].tolist()
         ob_speeds = speeds + obstacles[2].tolist()
         ob_lengths = [CAR_LENGTH] * n + obstacles[3].tolist()
         by_lane: dict[int, list[tuple[int, float]]] = {}  # a car looks only at the lanes on its path
-        for j, (lane_j, s_j) in enumerate(zip(ob_lanes, s + obstacles[1].tolist(), strict=True)):
+        for j, (lane_j, s_j) in enumerate(zip(lanes + obstacles[0].tolist(), s + obstacles[1].tolist(),
+                                              strict=True)):
             by_lane.setdefault(lane_j, []).append((j, s_j))
-        ahead = Ahead([], [], [], [])
+        remaining, gaps, leader_speeds, first_in_lane = [], [], [], []
         for i in range(n):
             lane, s_i = lanes[i], s[i]
-            remaining = lengths[lane] - s_i
-            after = exits[next_lanes[i]]  # where the next connector leads
-            after_length, following = lengths[next_lanes[i]], successors[lane]
+            to_end = lengths[lane] - s_i
+            following = successors[lane]
             best, leader, first = math.inf, 0, True
-            for path_lane in (lane, after, *following):
+            for j, s_j in by_lane.get(lane, ()):  # on its lane, ahead of it
+                along = s_j - s_i
+                if along > 0.0:
+                    first = first and j >= n
+                    if along < best or (along == best and j < leader):
+                        best, leader = along, j
+            for path_lane in following:  # on the lanes right after its lane
                 for j, s_j in by_lane.get(path_lane, ()):
-                    distance = math.inf
-                    if path_lane == lane and s_j - s_i > 0.0:
-                        distance = s_j - s_i
-                        first = first and j >= n
-                    if path_lane in following:
-                        distance = min(distance, remaining + s_j)
-                    elif path_lane == after:
-                        distance = min(distance, remaining + s_j + after_length)
+                    distance = to_end + s_j
                     if distance < best or (distance == best and j < leader):
                         best, leader = distance, j
-            ahead.remaining.append(remaining)
-            ahead.gap.append(best - 0.5 * (CAR_LENGTH + ob_lengths[leader]))
-            ahead.leader_speed.append(ob_speeds[leader])
-            ahead.first_in_lane.append(first)
-        return ahead
+            after = exits[next_lanes[i]]  # the lane its next connector leads to
+            if after not in following:
+                through = to_end + lengths[next_lanes[i]]
+                for j, s_j in by_lane.get(after, ()):
+                    distance = through + s_j
+                    if distance < best or (distance == best and j < leader):
+                        best, leader = distance, j
+            remaining.append(to_end)
+            gaps.append(best - 0.5 * (CAR_LENGTH + ob_lengths[leader]))
+            leader_speeds.append(ob_speeds[leader])
+            first_in_lane.append(first)
+        return Ahead(remaining, gaps, leader_speeds, first_in_lane)
 
     def _right_of_way(self, lanes: list[int], s: list[float], speeds: list[float], next_lanes: list[int],
                       ahead: Ahead, held_by_others: set[int]) -> None:
@@ -203,16 +208,16 @@ class Traffic:
                     changed = True
         taken: set[int] | None = None
         for i in range(self.count):
-            asking_distance = max(12.0, speeds[i] * speeds[i] * (0.5 / IDM_COMFORT_BRAKING) + 8.0)
-            if (on_road[lanes[i]] and reserved[i] < 0 and ahead.first_in_lane[i]
-                    and ahead.remaining[i] < asking_distance):
-                if taken is None:
-                    taken = {held for held in reserved if held >= 0} | held_by_others
-                wanted = next_lanes[i]
-                if not (net.conflicts[wanted] & taken):
-                    reserved[i] = wanted
-                    taken.add(wanted)
-                    self._holding = True
+            if on_road[lanes[i]] and reserved[i] < 0 and ahead.first_in_lane[i]:
+                v = speeds[i]  # it asks in time to stop comfortably, and at 12 m at least
+                if ahead.remaining[i] < max(12.0, v * v * (0.5 / IDM_COMFORT_BRAKING) + 8.0):
+                    if taken is None:
+                        taken = {held for held in reserved if held >= 0} | held_by_others
+                    wanted = next_lanes[i]
+                    if not (net.conflicts[wanted] & taken):
+                        reserved[i] = wanted
+                        taken.add(wanted)
+                        self._holding = True
         if changed or taken is not None:
             self.reserved[:] = reserved
         stop_line = 0.5 * CAR_LENGTH + STOP_LINE
@@ -221,7 +226,7 @@ class Traffic:
             if on_road[lanes[i]] and reserved[i] < 0 and to_stop_line < ahead.gap[i]:
                 ahead.gap[i], ahead.leader_speed[i] = to_stop_line, 0.0
 
-    def _desired_speeds(self, lanes: list[int], next_lanes: list[int], remaining: list[float]) -> np.ndarray:
+    def _desired_speeds(self, lanes: list[int], next_lanes: list[int], remaining: list[float]) -> list[float]:
         """Each car's desired speed, slowed for curves: this lane's comfortable speed, and the
         next lane's within 25 m of it."""
         limits = self.network.speed_limits
@@ -230,14 +235,21 @@ class Traffic:
                                                 strict=True):
             limit = min(limits[lane], limits[next_lane]) if to_end < 25.0 else limits[lane]
             desired.append(min(own, limit))
-        return np.array(desired)
+        return desired
 
-    def _move(self, dt: float, acceleration: np.ndarray, rng: np.random.Generator) -> None:
+    def _move(self, dt: float, lanes: list[int], s: list[float], speeds: list[float], acceleration: list[float],
+              rng: np.random.Generator) -> None:
         """Constant acceleration over ``dt`` (speeds stop at 0), then onto the next lanes."""
-        new_speed = np.maximum(self.speed + acceleration * dt, 0.0)
-        self.s = self.s + (0.5 * dt) * (self.speed + new_speed)
-        self.speed = new_speed
-        if (self.s > self.network.lane_lengths[self.lane]).any():
+        lengths, half_dt = self.network.lane_length_list, 0.5 * dt
+        new_s, new_speed, past_end = [], [], False
+        for lane, s_i, v, a in zip(lanes, s, speeds, acceleration, strict=True):
+            v_next = max(v + a * dt, 0.0)
+            s_next = s_i + half_dt * (v + v_next)
+            new_s.append(s_next)
+            new_speed.append(v_next)
+            past_end = past_end or s_next > lengths[lane]
+        self.s, self.speed = np.array(new_s), np.array(new_speed)
+        if past_end:
             self._advance_lanes(rng)
         self._update_poses()
 
@@ -258,19 +270,23 @@ class Traffic:
         return box_corners(self.poses[:, 0], self.poses[:, 1], self.poses[:, 2], CAR_LENGTH, CAR_WIDTH)
 
 
-def idm_acceleration(speed: np.ndarray, desired: np.ndarray, gap: np.ndarray,
-                     leader_speed: np.ndarray) -> np.ndarray:
-    """The Intelligent Driver Model's acceleration, limited to [-IDM_MAX_BRAKING, IDM_ACCELERATION].
-
-    An infinite ``gap`` means nothing ahead.
+def idm_acceleration(speeds: list[float], desired: list[float], gaps: list[float],
+                     leader_speeds: list[float]) -> list[float]:
+    """The Intelligent Driver Model's acceleration of each car, limited to
+    [-IDM_MAX_BRAKING, IDM_ACCELERATION]: ``a (1 - (v / v0)^4 - (s* / gap)^2)`` with the wanted
+    gap ``s* = s0 + max(0, v T + v (v - v_leader) / (2 sqrt(a b)))``. An infinite gap means
+    nothing ahead.
     """
-    wanted_gap = IDM_MIN_GAP + np.maximum(
-        0.0, speed * (IDM_TIME_GAP + (speed - leader_speed)
-                      * (0.5 / math.sqrt(IDM_ACCELERATION * IDM_COMFORT_BRAKING))))
-    interaction = (wanted_gap / np.maximum(gap, 0.1)) ** 2  # 0 where the gap is infinite
-    free = (speed / np.maximum(desired, 0.1)) ** 4
-    acceleration = IDM_ACCELERATION * (1.0 - free - interaction)
-    return np.minimum(np.maximum(acceleration, -IDM_MAX_BRAKING), IDM_ACCELERATION)
+    gain = 0.5 / math.sqrt(IDM_ACCELERATION * IDM_COMFORT_BRAKING)
+    # (v / v0)^4 with numpy's power, whose last bit can differ from Python's
+    free = (np.array([v / max(v0, 0.1) for v, v0 in zip(speeds, desired, strict=True)]) ** 4).tolist()
+    accelerations = []
+    for v, gap, v_leader, free_term in zip(speeds, gaps, leader_speeds, free, strict=True):
+        wanted_gap = IDM_MIN_GAP + max(0.0, v * (IDM_TIME_GAP + (v - v_leader) * gain))
+        ratio = wanted_gap / max(gap, 0.1)  # 0 where the gap is infinite
+        acceleration = IDM_ACCELERATION * (1.0 - free_term - ratio * ratio)
+        accelerations.append(min(max(acceleration, -IDM_MAX_BRAKING), IDM_ACCELERATION))
+    return accelerations
 
 
 class Walkers:
