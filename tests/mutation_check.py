@@ -32,7 +32,7 @@ MUTATIONS = [
      "if on_road[lanes[i]] and reserved[i] < 0 and to_stop_line < ahead.gap[i]:",
      "if False and on_road[lanes[i]] and reserved[i] < 0 and to_stop_line < ahead.gap[i]:"),
     ("traffic blind to cars beyond its next connector", "sb3_cv_rl/envs/driving/vehicles.py",
-     "elif path_lane == after:", "elif False:"),
+     "            if after not in following:", "            if False:"),
     ("IDM minimum gap 2 m -> 3 m", "sb3_cv_rl/envs/driving/vehicles.py",
      "IDM_MIN_GAP = 2.0", "IDM_MIN_GAP = 3.0"),
     ("LIDAR distances 10 % short", "sb3_cv_rl/envs/driving/world.py",

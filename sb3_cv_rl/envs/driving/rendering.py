@@ -24,8 +24,7 @@ TOWN_CACHE_SIZE = 8  # towns whose raster and walls are kept (random towns: one 
 
 # The columns of a face row (``Walls.table``, ``_box_faces``): its ground segment x0 y0 x1 y1, its
 # outward normal, normal . a point on it, its height, its box id, its colour, and a constant 1.
-FACE_ENDS, FACE_NORMAL, FACE_OFFSET, FACE_HEIGHT, FACE_BOX, FACE_COLOUR, FACE_ONE = (
-    slice(0, 4), slice(4, 6), 6, 7, 8, slice(9, 12), 12)
+FACE_NORMAL, FACE_OFFSET, FACE_HEIGHT, FACE_BOX, FACE_COLOUR, FACE_ONE = slice(4, 6), 6, 7, 8, slice(9, 12), 12
 FACE_COLUMNS = 13
 # The columns of ``faces @ Dashcam._cull`` (see ``Dashcam._draw_faces``): the eight tests at each
 # end, both ends' offsets to the right and depths, and the numerators of the quad's corners.
@@ -119,12 +118,6 @@ class MapRaster:
         col = (points[:, 0] - self.x0) / self.mpp - 0.5
         row = (self.y1 - points[:, 1]) / self.mpp - 0.5
         return np.round(np.stack([col, row], axis=1) * SCALE).astype(np.int32)
-
-    def raster_from_world(self) -> np.ndarray:
-        """3x3 matrix taking world (x, y, 1) to raster (col, row, 1)."""
-        return np.array([[1 / self.mpp, 0.0, -self.x0 / self.mpp - 0.5],
-                         [0.0, -1 / self.mpp, self.y1 / self.mpp - 0.5],
-                         [0.0, 0.0, 1.0]])
 
 
 @functools.lru_cache(maxsize=TOWN_CACHE_SIZE)
@@ -229,9 +222,6 @@ class Dashcam:
             (np.array(SKY_TOP) * (1 - t) + np.array(SKY_HORIZON) * t).astype(np.uint8),
             (height, width, 3)).copy()
         h = mount_height
-        self._column_slopes = (np.arange(width) + 0.5 - self.cx) / self.focal
-        self._columns = np.arange(width)
-        self._rows = np.arange(height, dtype=np.float64)[:, None]
         self._below_haze = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, self.sky_rows], [0.0, 0.0, 1.0]])
         self._ground_from_pixel = np.array([[h, 0.0, h * (0.5 - self.cx)],
                                             [0.0, 0.0, self.focal * h],

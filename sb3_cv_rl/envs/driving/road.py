@@ -47,7 +47,6 @@ class Lane:
     predecessors: list[int] = field(default_factory=list)
     turn: float = 0.0  # [rad] heading change along the lane (connectors)
     radius: float = math.inf  # [m] of the arc, inf when straight
-    start_node: int = -1  # road lanes: the node they leave
 
     def __post_init__(self) -> None:
         steps = np.hypot(*np.diff(self.points, axis=0).T)
@@ -131,7 +130,7 @@ class RoadNetwork:
                 right = np.array([d[1], -d[0]])
                 heading = math.atan2(d[1], d[0])
                 pts = np.stack([p + right * half, q + right * half])
-                index = self._add_lane(pts, np.full(2, heading), n_to, False, start_node=n_from)
+                index = self._add_lane(pts, np.full(2, heading), n_to, False)
                 self.road_lanes.append(index)
                 self.incoming[n_to].append(index)
                 self.outgoing[n_from].append(index)

@@ -28,7 +28,6 @@ class Route:
         self.length = length
         points: list[np.ndarray] = []
         headings: list[np.ndarray] = []
-        lane_of: list[np.ndarray] = []
         lane_s: list[np.ndarray] = []
         position: list[np.ndarray] = []
         for k, index in enumerate(lanes):
@@ -39,17 +38,14 @@ class Route:
                 x, y, h = network.poses(np.array([index]), np.array([start_s]))
                 points.append(np.array([[x[0], y[0]]]))
                 headings.append(h)
-                lane_of.append(np.array([index]))
                 lane_s.append(np.array([start_s]))
                 position.append(np.array([0]))
             points.append(lane.points[keep])
             headings.append(lane.headings[keep])
-            lane_of.append(np.full(len(keep), index))
             lane_s.append(lane.s[keep])
             position.append(np.full(len(keep), k))
         self.points = np.concatenate(points)
         self.headings = np.concatenate(headings)
-        self.lane_of_point = np.concatenate(lane_of).astype(np.int64)
         self.lane_s_of_point = np.concatenate(lane_s)
         self.position_of_point = np.concatenate(position).astype(np.int64)  # index in ``lanes``
         steps = np.hypot(*np.diff(self.points, axis=0).T)
@@ -83,41 +79,16 @@ class Route:
             total += network.lanes[lanes[-1]].length
         return cls(network, lanes, s, length)
 
+
     # ------------------------------------------------------------------ queries
-    def project(self, points: np.ndarray, s_from: float, s_to: float
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Closest points of the route between ``s_from`` and ``s_to`` to ``points`` (K, 2).
-
-        :return: route progress ``s`` (K,), signed lateral distance (K,; positive to the right
-            of the route, as gym-carla's in CARLA's frame) and the route's heading there (K,).
-        """
-        i0 = max(int(np.searchsorted(self.s, s_from, side="right")) - 1, 0)
-        i1 = min(int(np.searchsorted(self.s, s_to, side="left")) + 1, len(self.s) - 1)
-        i1 = max(i1, i0 + 1)
-        a, b = self.points[i0:i1], self.points[i0 + 1:i1 + 1]
-        e = b - a
-        rel = points[:, None, :] - a[None, :, :]
-        t = np.clip(np.einsum("kij,ij->ki", rel, e) / np.maximum(np.einsum("ij,ij->i", e, e), 1e-12),
-                    0.0, 1.0)
-        closest = a[None] + t[..., None] * e[None]
-        d2 = np.sum((points[:, None, :] - closest) ** 2, axis=2)
-        best = np.argmin(d2, axis=1)
-        k = np.arange(len(points))
-        tb = t[k, best]
-        seg = i0 + best
-        h0 = self.headings[seg]
-        heading = h0 + tb * wrap_angle(self.headings[seg + 1] - h0)
-        offset = points - closest[k, best]
-        lateral = offset[:, 0] * np.sin(heading) - offset[:, 1] * np.cos(heading)
-        s = self.s[seg] + tb * (self.s[seg + 1] - self.s[seg])
-        return s, lateral, heading
-
     def project_point(self, x: float, y: float, s_from: float, s_to: float
                       ) -> tuple[float, float, float]:
-        """:meth:`project` for one point: (progress, lateral distance, route heading)."""
+        """The closest point of the route between ``s_from`` and ``s_to`` to (x, y): its
+        progress ``s``, the signed lateral distance (positive to the right of the route, as
+        gym-carla's in CARLA's frame) and the route's heading there."""
         i0 = max(bisect.bisect_right(self._s_list, s_from) - 1, 0)
         i1 = min(max(bisect.bisect_left(self._s_list, s_to) + 1, i0 + 1), len(self._s_list) - 1)
-        # a dozen segments: plain Python floats (the same arithmetic as ``project``'s numpy)
+        # a dozen segments: plain Python floats
         ax, ay, ex, ey, inv = self._segments_plain
         best, seg, tb, ox, oy = math.inf, i0, 0.0, 0.0, 0.0
         for i in range(i0, i1):
