@@ -367,3 +367,31 @@ def test_every_random_draw_comes_from_np_random():
     b.reset(seed=11)  # the global numpy state must not matter
     np.testing.assert_array_equal(a._simulation.network.nodes, b._simulation.network.nodes)
     np.testing.assert_array_equal(a._simulation.traffic.poses, b._simulation.traffic.poses)
+
+
+@pytest.mark.parametrize("where", ["own lane", "next lane", "after the next connector"])
+def test_traffic_sees_what_is_ahead_along_its_path(where):
+    """A car's leader gap, bumper to bumper, to a car parked ahead on its own lane, on the
+    connector right after it, or on the road the next connector leads to."""
+    from sb3_cv_rl.envs.driving import vehicles
+    from sb3_cv_rl.envs.driving.road import grid_town
+
+    network = grid_town()
+    lane = next(int(road) for road in network.road_lanes if network.lanes[int(road)].successors)
+    connector = network.lanes[lane].successors[0]
+    exit_lane = network.connector_exits[connector]
+    length, connector_length = network.lanes[lane].length, network.lanes[connector].length
+    traffic = vehicles.Traffic(network, 1, mean_speed=8.0)
+    traffic.spawn(np.random.default_rng(0), [])
+    traffic.lane[0], traffic.s[0], traffic.next_lane[0] = lane, length - 10.0, connector
+    parked_lane, parked_s, expected = {
+        "own lane": (lane, length - 4.0, 6.0),
+        "next lane": (connector, 3.0, 10.0 + 3.0),
+        "after the next connector": (exit_lane, 3.0, 10.0 + connector_length + 3.0),
+    }[where]
+    parked = (np.array([parked_lane]), np.array([parked_s]), np.array([0.0]), np.array([CAR_LENGTH]))
+    ahead = traffic._leaders(traffic.lane.tolist(), traffic.s.tolist(), traffic.speed.tolist(),
+                             traffic.next_lane.tolist(), parked)
+    assert ahead.gap[0] == pytest.approx(expected - CAR_LENGTH)
+    assert ahead.leader_speed[0] == 0.0
+    assert ahead.first_in_lane[0]  # an obstacle, not a car, ahead on its lane
