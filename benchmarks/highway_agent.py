@@ -20,6 +20,11 @@ same process, alternating, medians of --repeats.
     python benchmarks/highway_agent.py --agents multi --seeds 0 1 2
     python benchmarks/highway_agent.py --agents --speed       # the saved table and the speed rows
     python benchmarks/highway_agent.py --agents --panel docs/highway_panel.png  # the docs picture
+    python benchmarks/highway_agent.py --agents --train-speed 3000 --cpu 0   # training steps/s, paired
+
+--train-speed N trains each agent for N steps (seed 0, no evaluation) in alternation, --repeats
+rounds, and prints the median training steps/s of each and their ratio: the wall-clock pairing
+for a machine shared with other work, where the full runs' wall times compare only roughly.
 """
 
 from __future__ import annotations
@@ -136,6 +141,18 @@ def draw_panel(path: Path, size: int = 160) -> None:
     cv2.imwrite(str(path), cv2.cvtColor(picture, cv2.COLOR_RGB2BGR))
 
 
+def train_speed(steps: int, repeats: int, output: Path) -> dict[str, float]:
+    """Median training steps/s of each agent over ``repeats`` alternating runs of ``steps`` steps."""
+    rates: dict[str, list[float]] = {name: [] for name in AGENTS}
+    for _ in range(repeats):
+        for name, (env_id, env_kwargs, hyperparams) in AGENTS.items():
+            summary = train(TrainSettings(env_id=env_id, seed=0, timesteps=steps, eval_episodes=0,
+                                          output=str(output / "speed" / name), env_kwargs=env_kwargs,
+                                          hyperparams=hyperparams, device="cpu", progress=False, threads=1))
+            rates[name].append(summary["total_timesteps"] / summary["wall_time_s"])
+    return {name: statistics.median(values) for name, values in rates.items()}
+
+
 def main() -> None:
     parser = Parser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=_timesteps, default=20_000, help="training steps per agent (default 20k)")
@@ -147,6 +164,8 @@ def main() -> None:
     parser.add_argument("--speed", action="store_true", help="also time raw highway-env beside the adapter")
     parser.add_argument("--speed-steps", type=positive_int, default=150, help="random steps per timing (default 150)")
     parser.add_argument("--repeats", type=positive_int, default=5, help="timings per row (default 5)")
+    parser.add_argument("--train-speed", type=positive_int, metavar="N",
+                        help="time N training steps of each agent in alternation (--repeats rounds)")
     parser.add_argument("--panel", type=Path, help="draw the camera and LIDAR of four scenarios to this PNG")
     parser.add_argument("--cpu", type=core, default=-1, help="pin to this core (default -1: no pinning)")
     args = parser.parse_args()
@@ -174,6 +193,13 @@ def main() -> None:
                       for key in ("mean_return", "crash_rate", "mean_speed", "wall_time_s")}
             print(f"| {name} | {', '.join(str(r['seed']) for r in runs)} | {median['mean_return']:.1f} | "
                   f"{median['crash_rate']:.2f} | {median['mean_speed']:.1f} | {median['wall_time_s']:.0f} |")
+    if args.train_speed:
+        rates = train_speed(args.train_speed, args.repeats, args.output)
+        print(f"\ntraining steps/s, {args.train_speed:,} steps per run, median of {args.repeats} alternating runs\n")
+        print("| agent | train steps/s | time x recipe |")
+        print("| --- | ---: | ---: |")
+        for name, rate in rates.items():
+            print(f"| {name} | {rate:.1f} | {rates['recipe'] / rate:.2f} |")
     if args.speed:
         rows = speed_rows(args.speed_steps, args.repeats)
         print(f"\nrandom-action steps/s, {args.speed_steps} steps per timing, median of {args.repeats}\n")
