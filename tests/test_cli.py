@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -213,7 +212,7 @@ def test_train_pong_then_evaluate_and_record(run_cli, tmp_path):
     run_dir = only_run_dir(tmp_path / "out")
     config = yaml.safe_load((run_dir / "config.yaml").read_text())
     assert config["policy"] == "CnnPolicy" and config["hyperparams"]["target_update_interval"] == 1000
-    assert config["torch_threads"] == len(os.sched_getaffinity(0))  # a CNN: every core
+    assert config["torch_threads"] == 1  # a CNN: every core, but at most OMP_NUM_THREADS (1 in run_cli)
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["total_timesteps"] == 300 and -21 <= summary["mean_return"] <= 21
     assert (run_dir / "learning_curve.png").is_file()

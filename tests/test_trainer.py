@@ -114,3 +114,21 @@ def test_sb3_saves_are_deflated_atomic_and_load_with_plain_dqn_load(tmp_path):
     for name, value in model.policy.state_dict().items():
         assert torch.equal(value, loaded.policy.state_dict()[name])
     assert loaded.policy.optimizer.state_dict()["state"].keys() == model.policy.optimizer.state_dict()["state"].keys()
+
+
+def test_torch_threads_for_cnns_use_every_core_up_to_omp_num_threads(monkeypatch):
+    import os
+
+    from sb3_cv_rl.training.trainer import torch_threads
+
+    cores = len(os.sched_getaffinity(0))
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    assert torch_threads(None, "CnnPolicy") == torch_threads(None, "MultiInputPolicy") == cores
+    assert torch_threads(None, "MlpPolicy") == 1
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    assert torch_threads(None, "CnnPolicy") == 1
+    assert torch_threads(3, "CnnPolicy") == 3  # --threads wins
+    monkeypatch.setenv("OMP_NUM_THREADS", str(cores + 5))
+    assert torch_threads(None, "MultiInputPolicy") == cores
+    monkeypatch.setenv("OMP_NUM_THREADS", "many")
+    assert torch_threads(None, "CnnPolicy") == cores

@@ -162,12 +162,15 @@ class RunPlan:
 def torch_threads(requested: int | None, policy: str | None) -> int:
     """Torch's intra-op threads for a run: as requested, else 1 for MLPs on vectors (their
     matrices are too small to share: more threads only add overhead and make the result depend
-    on the machine's load) and every core this process may use for CNNs on images."""
+    on the machine's load) and every core this process may use for CNNs on images, at most
+    ``OMP_NUM_THREADS`` where that is set (the usual way to share a machine between jobs)."""
     if requested is not None:
         return requested
-    if policy in ("CnnPolicy", "MultiInputPolicy"):
-        return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    return 1
+    if policy not in ("CnnPolicy", "MultiInputPolicy"):
+        return 1
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    limit = os.environ.get("OMP_NUM_THREADS", "")
+    return min(cores, int(limit)) if limit.isdigit() and int(limit) >= 1 else cores
 
 
 def check_settings(settings: TrainSettings) -> None:
