@@ -221,6 +221,9 @@ def test_continuous_actions():
     (dict(action="steer"), r"action='steer'"),
     (dict(action="continuous", config={"action": {"type": "DiscreteMetaAction"}}), r"does not match"),
     (dict(speed=3), r"unknown highway setting\(s\) speed"),
+    (dict(config={"controlled_vehicles": 2}), r"several controlled vehicles is not supported"),
+    (dict(scenario="intersection-multi-agent-v0"), r"several controlled vehicles is not supported"),
+    (dict(scenario="racetrack-v0"), r"racetrack-v0 has continuous actions only: use action='continuous'"),
 ])
 def test_bad_settings_are_value_errors_naming_the_key(kwargs, message):
     with pytest.raises(ValueError, match=message):
@@ -268,3 +271,24 @@ def test_train_py_names_a_bad_highway_env_setting(run_cli, tmp_path):
     assert "config['lanes_count']='three'" in result.stderr and "Traceback" not in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "out").exists() or not any((tmp_path / "out").rglob("*.zip"))
+
+
+@pytest.mark.parametrize(("ahead", "expected"), [(8.0, 1.0), (20.0, 0.0)])
+def test_vehicle_front_sees_a_car_on_the_next_lane_segment(ahead, expected):
+    """merge-v0's road is made of segments: a car just past the end of the ego's segment, in the
+    lane that follows, is ahead in the lane."""
+    env = make(scenario="merge-v0", observations=("state",))
+    env.reset(seed=0)
+    road, ego = env._inner.road, env._inner.vehicle
+    network = road.network
+    lane = network.get_lane(ego.lane_index)
+    ego.position = lane.position(lane.length - 4.0, 0.0)  # 4 m before the segment's end
+    following = network.next_lane(ego.lane_index, position=ego.position)
+    assert following[:2] != ego.lane_index[:2]
+    car = next(v for v in road.vehicles if v is not ego)
+    road.vehicles = [ego, car]
+    next_lane = network.get_lane(following)
+    car.position, car.heading = next_lane.position(ahead - 4.0, 0.0), next_lane.heading_at(ahead - 4.0)
+    car.lane_index, car.lane = following, next_lane
+    assert env._observe()["state"][3] == expected
+    env.close()

@@ -5,7 +5,8 @@ reads the ego and the road after each step and builds the same keys as
 :class:`sb3_cv_rl.envs.driving.env.DrivingEnv`, with the same meanings, dtypes and value ranges:
 
 - ``camera``: highway-env's rendered top-down view around the ego, ``(obs_size, obs_size, 3)``
-  uint8 RGB (``(obs_size, obs_size, 1)`` with ``grayscale=True``);
+  uint8 RGB (``(obs_size, obs_size, 1)`` with ``grayscale=True``); as highway-env draws it, it
+  is aligned with the world, not turned with the car (forward is right on the highway);
 - ``lidar``: highway-env's ``LidarObservation`` beams drawn as a bird-eye image in the driving
   world's LIDAR format, ``(obs_size, obs_size, 3)`` uint8, forward up: channel 0 where the beams
   hit cars and obstacles, and the road's solid edge lines; channel 1 the lanes the beams reach;
@@ -191,6 +192,13 @@ class HighwayAdapterEnv(gym.Env):
         valid = _default_config(settings.scenario)
         reject_unknown_keys(settings.config, valid, "highway-env config key", f" for {settings.scenario}")
         self._default_action = dict(valid.get("action", {"type": "DiscreteMetaAction"}))
+        if int({**valid, **settings.config}.get("controlled_vehicles", 1)) != 1 or \
+                "MultiAgent" in str(self._default_action.get("type", "")):
+            raise ValueError(f"{settings.scenario} with several controlled vehicles is not supported: "
+                             "the adapter observes one ego (set config['controlled_vehicles'] = 1)")
+        if settings.action == "discrete" and self._default_action.get("type") == "ContinuousAction" \
+                and "action" not in settings.config:
+            raise ValueError(f"{settings.scenario} has continuous actions only: use action='continuous'")
         inner_config = self._highway_config(settings.config)
         self._inner = self._guarded(lambda: make_scenario(settings.scenario, inner_config, render_mode))
         self.metadata = {**self.metadata, "render_fps": int(self._inner.config["policy_frequency"])}
@@ -203,7 +211,6 @@ class HighwayAdapterEnv(gym.Env):
         self._viewer: Any = None  # highway-env's offscreen viewer of the camera
         self._road: RoadDrawing | None = None
         self._road_of: Any = None  # the highway-env road that ``_road`` draws
-        self._branch_rng = np.random.RandomState(0)  # route of the lane centre at forks
         self._observation: dict[str, np.ndarray] = {}
         self._dot = np.ones((2, 2), np.uint8) if settings.metres_per_pixel < 0.75 else None
 
@@ -234,13 +241,16 @@ class HighwayAdapterEnv(gym.Env):
         s = self.settings
         culprit = None
         for key, value in s.config.items():  # each key alone over the scenario's defaults
+            env = None
             try:
                 env = make_scenario(s.scenario, self._highway_config({key: value}))
                 env.reset(seed=0)
-                env.close()
             except Exception:
                 culprit = key
                 break
+            finally:
+                if env is not None:
+                    env.close()
         named = f"config[{culprit!r}]={s.config[culprit]!r}" if culprit else f"config={s.config!r}"
         return f"highway-env rejects {named} for {s.scenario}: {type(error).__name__}: {error}"
 
@@ -259,7 +269,6 @@ class HighwayAdapterEnv(gym.Env):
               ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         super().reset(seed=seed)
         _, info = self._guarded(lambda: self._inner.reset(seed=seed, options=options))
-        self._branch_rng.seed(0)
         return self._observe(), self._info(info)
 
     def step(self, action: Any) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
@@ -364,9 +373,7 @@ class HighwayAdapterEnv(gym.Env):
         lane = network.get_lane(lane_index)
         s = float(lane.local_coordinates(vehicle.position)[0])
         remaining = self.settings.obs_range - self.settings.d_behind
-        # the ego's plan from its road on (a copy: next_lane pops from the plan it is given)
-        roads = [step[:2] for step in getattr(vehicle, "route", None) or []]
-        route = list(vehicle.route[roads.index(lane_index[:2]):]) if lane_index[:2] in roads else []
+        route = self._plan(lane_index)
         pieces = []
         for _ in range(4):
             end = min(float(lane.length), s + remaining)
@@ -376,14 +383,20 @@ class HighwayAdapterEnv(gym.Env):
                 remaining -= end - s
             if remaining <= 0:
                 break
-            next_index = network.next_lane(lane_index, route=route,
-                                           position=vehicle.position, np_random=self._branch_rng)
+            next_index = network.next_lane(lane_index, route=route, position=vehicle.position)
             if next_index is None or next_index == lane_index or next_index[:2] not in _roads(network):
                 break
             lane_index, lane, s = next_index, network.get_lane(next_index), 0.0
         if not pieces:
             return np.zeros((0, 2))
         return _flip(np.concatenate(pieces))
+
+    def _plan(self, lane_index: Any) -> list[Any]:
+        """The ego's planned route from the road of ``lane_index`` on, or [] (a copy: highway-env's
+        ``next_lane`` pops from the plan it is given)."""
+        plan = getattr(self._inner.vehicle, "route", None) or []
+        roads = [step[:2] for step in plan]
+        return list(plan[roads.index(lane_index[:2]):]) if lane_index[:2] in roads else []
 
     def _state(self) -> np.ndarray:
         vehicle = self._inner.vehicle
@@ -394,12 +407,25 @@ class HighwayAdapterEnv(gym.Env):
         return np.minimum(np.maximum(state, self._state_low), self._state_high)
 
     def _vehicle_front(self, lane: Any, s: float) -> float:
-        vehicle = self._inner.vehicle
-        front, _ = self._inner.road.neighbour_vehicles(vehicle, vehicle.lane_index)
-        if front is None:
-            return 0.0
-        gap = float(lane.local_coordinates(front.position)[0]) - s
-        return 1.0 if 0.0 < gap <= VEHICLE_FRONT_DISTANCE else 0.0
+        """1.0 when a car or obstacle is at most 15 m ahead of the ego (centre to centre, along
+        the lane) on its lane or on the lane that follows it."""
+        road, vehicle = self._inner.road, self._inner.vehicle
+        lane_index = vehicle.lane_index
+        ahead = [(lane_index, -s)]  # (lane, offset): a thing at s_other there is s_other + offset ahead
+        to_end = float(lane.length) - s
+        if to_end < VEHICLE_FRONT_DISTANCE:
+            following = road.network.next_lane(lane_index, route=self._plan(lane_index), position=vehicle.position)
+            if following != lane_index:
+                ahead.append((following, to_end))
+        for other in road.vehicles + road.objects:
+            if other is vehicle:
+                continue
+            for index, offset in ahead:
+                if other.lane_index == index:
+                    along = float(road.network.get_lane(index).local_coordinates(other.position)[0]) + offset
+                    if 0.0 < along <= VEHICLE_FRONT_DISTANCE:
+                        return 1.0
+        return 0.0
 
     def _camera(self) -> np.ndarray:
         s = self.settings

@@ -179,9 +179,9 @@ class Traffic:
                         best, leader = distance, j
             after = exits[next_lanes[i]]  # the lane its next connector leads to
             if after not in following:
-                through = to_end + lengths[next_lanes[i]]
+                connector_length = lengths[next_lanes[i]]
                 for j, s_j in by_lane.get(after, ()):
-                    distance = through + s_j
+                    distance = to_end + s_j + connector_length
                     if distance < best or (distance == best and j < leader):
                         best, leader = distance, j
             remaining.append(to_end)
