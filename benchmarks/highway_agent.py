@@ -30,7 +30,6 @@ for a machine shared with other work, where the full runs' wall times compare on
 from __future__ import annotations
 
 import json
-import os
 import statistics
 from pathlib import Path
 from typing import Any
@@ -42,11 +41,11 @@ from timing import Parser, core, pin_to, positive_int, time_random_steps
 
 import sb3_cv_rl
 from sb3_cv_rl.cli import _timesteps
+from sb3_cv_rl.envs.highway import offscreen_pygame_without_display
 from sb3_cv_rl.training.trainer import EVAL_SEED_OFFSET, TrainSettings, train
 
 gym.register_envs(highway_env)
-if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-    os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")  # pygame without a screen, as the adapter does
+offscreen_pygame_without_display()  # raw highway-env too (made before any adapter)
 SCENARIO = "highway-fast-v0"
 RECIPE = {
     "policy": "MlpPolicy",

@@ -42,12 +42,13 @@ import numpy as np
 from gymnasium import spaces
 
 from sb3_cv_rl.envs.driving.geometry import wrap_angle
-from sb3_cv_rl.envs.driving.rendering import SCALE, SHIFT, EgoWindow, panel
+from sb3_cv_rl.envs.driving.rendering import SHIFT, EgoWindow, has_display, panel
+from sb3_cv_rl.envs.driving.sensors import mark_hits, state_bounds
+from sb3_cv_rl.envs.driving.simulation import VEHICLE_FRONT_DISTANCE
 from sb3_cv_rl.keys import reject_unknown_keys
 
 SENSOR_NAMES = ("camera", "lidar", "lidar_scan", "state")
 ACTIONS = ("discrete", "continuous")
-VEHICLE_FRONT_DISTANCE = 15.0  # [m] as in the driving world
 LANE_SAMPLE_SPACING = 1.0  # [m] between the points drawn along curved lanes
 SOLID_LINES = (2, 3)  # highway-env's LineType.CONTINUOUS and CONTINUOUS_LINE
 
@@ -179,9 +180,7 @@ class HighwayAdapterEnv(gym.Env):
         :param kwargs: :class:`HighwayConfig` fields: ``scenario``, ``config``, ``observations``, …
         """
         reject_unknown_keys(kwargs, [f.name for f in fields(HighwayConfig)], "highway setting")
-        if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-            # highway-env draws with pygame; without a display, SDL's offscreen driver (silent)
-            os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")
+        offscreen_pygame_without_display()
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode={render_mode!r}: expected one of {self.metadata['render_modes']} or None")
         self.settings = settings = HighwayConfig(**kwargs)
@@ -203,16 +202,14 @@ class HighwayAdapterEnv(gym.Env):
         self._inner = self._guarded(lambda: make_scenario(settings.scenario, inner_config, render_mode))
         self.metadata = {**self.metadata, "render_fps": int(self._inner.config["policy_frequency"])}
         self.action_space = self._inner.action_space
-        bound = settings.out_lane_thres
-        self._state_low = np.array([-bound, -1.0, -5.0, 0.0], np.float32)
-        self._state_high = np.array([bound, 1.0, 30.0, 1.0], np.float32)
+        self._state_low, self._state_high = state_bounds(settings.out_lane_thres)
         self.observation_space = spaces.Dict({name: self._space(name) for name in settings.observations})
         self._lidar: Any = None  # highway-env's LidarObservation, made with the first road
         self._viewer: Any = None  # highway-env's offscreen viewer of the camera
         self._road: RoadDrawing | None = None
         self._road_of: Any = None  # the highway-env road that ``_road`` draws
         self._observation: dict[str, np.ndarray] = {}
-        self._dot = np.ones((2, 2), np.uint8) if settings.metres_per_pixel < 0.75 else None
+        self._dot = np.ones((2, 2), np.uint8) if settings.metres_per_pixel < 0.75 else None  # hits' size
 
     # ------------------------------------------------------------------ configuration
     def _highway_config(self, user_config: Mapping[str, Any]) -> dict[str, Any]:
@@ -346,22 +343,13 @@ class HighwayAdapterEnv(gym.Env):
         edges = np.zeros((size, size), np.uint8)
         self._road.draw(window, s.obs_range, ground, edges)
         image = np.zeros((size, size, 3), np.uint8)
-        image[:, :, 1] = cv2.bitwise_and(ground, seen)
-        hits = np.zeros((size, size), np.uint8)
-        hit_ends = ends[distances < s.lidar_scan_range]
-        if len(hit_ends):
-            cr = (window.fixed(hit_ends) * (1.0 / SCALE)).round().astype(np.int64)
-            cr = cr[((cr >= 0) & (cr < size)).all(axis=1)]
-            hits[cr[:, 1], cr[:, 0]] = 255
-            if self._dot is not None:
-                cv2.dilate(hits, self._dot, dst=hits)
-        image[:, :, 0] = cv2.bitwise_or(hits, cv2.bitwise_and(edges, seen))
         route = self._route_points()
-        if len(route) > 1:
-            lane_mark = np.zeros((size, size), np.uint8)
-            cv2.polylines(lane_mark, [window.fixed(route)], False, 255,
+        if len(route) > 1:  # channel 2 first: drawing it writes 0 into the other two
+            cv2.polylines(image, [window.fixed(route)], False, (0, 0, 255),
                           max(1, int(round(1.0 / s.metres_per_pixel))), cv2.LINE_8, SHIFT)
-            image[:, :, 2] = lane_mark
+        image[:, :, 1] = cv2.bitwise_and(ground, seen)
+        image[:, :, 0] = cv2.bitwise_and(edges, seen)
+        mark_hits(image, window.fixed(ends[distances < s.lidar_scan_range]), self._dot)
         return image
 
     def _route_points(self) -> np.ndarray:
@@ -460,6 +448,12 @@ class HighwayAdapterEnv(gym.Env):
             self._viewer.close()
             self._viewer = None
         self._inner.close()
+
+
+def offscreen_pygame_without_display() -> None:
+    """highway-env draws with pygame: without a display, select SDL's offscreen driver (silent)."""
+    if not has_display():
+        os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")
 
 
 def _roads(network: Any) -> set[tuple[str, str]]:

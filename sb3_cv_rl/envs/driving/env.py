@@ -178,7 +178,8 @@ class DrivingEnv(gym.Env):
         self._steps += 1
         self._measure_lane()
         reward, rewards = self._reward(steer)
-        terminated, truncated = self._is_terminated(), self._is_truncated()
+        terminated = self._is_terminated()
+        truncated = not terminated and self._is_truncated()
         observation = self._observe()
         info = self._info()
         info["rewards"] = rewards
@@ -210,7 +211,8 @@ class DrivingEnv(gym.Env):
         return bool(self._collision) or abs(self._lateral) > self.config.out_lane_thres or self._is_success()
 
     def _is_truncated(self) -> bool:
-        return self._steps >= self.config.max_time_episode and not self._is_terminated()
+        """The time limit reached."""
+        return self._steps >= self.config.max_time_episode
 
     def _decode(self, action: Any) -> tuple[float, float]:
         """(acceleration, steering command) of an action.

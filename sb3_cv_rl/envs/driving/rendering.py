@@ -494,11 +494,16 @@ def panel(views: list[np.ndarray], size: int) -> np.ndarray:
     return np.concatenate(tiles, axis=1)
 
 
+def has_display() -> bool:
+    """Whether a window can open here: on Windows, or where an X11 or Wayland display is set."""
+    return os.name == "nt" or bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
 class Window:
     """The ``human`` render mode's window, opened on the first frame."""
 
     def __init__(self, title: str) -> None:
-        if os.name != "nt" and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        if not has_display():
             raise RuntimeError(
                 "render_mode='human' needs a display (no DISPLAY or WAYLAND_DISPLAY is set); "
                 "use render_mode='rgb_array' and save the frames instead"

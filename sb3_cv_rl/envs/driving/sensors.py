@@ -37,6 +37,7 @@ from sb3_cv_rl.envs.driving.world import World
 _EDGES = np.array([[0, 1], [1, 2], [2, 3], [3, 0]])  # a box's edges, corner to next corner
 
 VEHICLE_HEIGHT = 1.5  # [m]
+HIT_DOT = 0.3  # [m] across: the size of a LIDAR hit point in the LIDAR image
 WALKER_HEIGHT = 1.8  # [m]
 
 
@@ -125,6 +126,34 @@ class Scene:
         return self.window.fixed_from_ego(self.waypoints[:, :2])
 
 
+def state_bounds(out_lane_thres: float) -> tuple[np.ndarray, np.ndarray]:
+    """gym-carla's bounds of the state vector: [-out_lane_thres, -1, -5, 0] .. [out_lane_thres, 1, 30, 1]."""
+    return (np.array([-out_lane_thres, -1.0, -5.0, 0.0], np.float32),
+            np.array([out_lane_thres, 1.0, 30.0, 1.0], np.float32))
+
+
+def hit_dot(metres_per_pixel: float) -> np.ndarray | None:
+    """The kernel that draws a LIDAR hit about ``HIT_DOT`` across; None: one pixel is enough."""
+    dot = int(round(HIT_DOT / metres_per_pixel))
+    return np.ones((dot, dot), np.uint8) if dot > 1 else None
+
+
+def mark_hits(image: np.ndarray, fixed: np.ndarray, dot: np.ndarray | None) -> None:
+    """Set channel 0 of the square ``image`` to 255 at the LIDAR hits ``fixed`` (K, 2), fixed-point
+    (col, row) pixel coordinates; those outside the image are left out."""
+    size = image.shape[0]
+    cr = (fixed * (1.0 / SCALE)).round().astype(np.int64)
+    inside = np.all((cr >= 0) & (cr < size), axis=1)  # column and row both in the image
+    cr = cr.take(inside.nonzero()[0], axis=0)
+    if dot is None:
+        image[cr[:, 1], cr[:, 0], 0] = 255
+    else:
+        points = np.zeros((size, size), np.uint8)
+        points[cr[:, 1], cr[:, 0]] = 255
+        dots: np.ndarray = cv2.dilate(points, dot)
+        image[:, :, 0] |= dots
+
+
 class Sensor:
     """One observation key: its space, and how to read it from a :class:`Scene`."""
 
@@ -202,8 +231,7 @@ class LidarSensor(ImageSensor):
         # the ego's place in the window, in fixed-point pixels: the same in every window
         window = EgoWindow(0.0, 0.0, 0.0, config.obs_range, config.d_behind, config.obs_size)
         self._centre = np.tile([window.ego_col * SCALE, window.ego_row * SCALE], self.n_rays)
-        dot = int(round(0.3 / mpp))  # hit points about 0.3 m across
-        self._dot = np.ones((dot, dot), np.uint8) if dot > 1 else None
+        self._dot = hit_dot(mpp)
 
     def observe(self, scene: Scene) -> np.ndarray:
         size = self.config.obs_size
@@ -235,17 +263,7 @@ class LidarSensor(ImageSensor):
             cv2.bitwise_or(lidar, image, dst=image, mask=seen)  # outside ``seen`` the route alone
         else:
             image = cv2.bitwise_and(lidar, lidar, mask=seen)
-        # hit pixels (col, row)
-        cr = (ends.take(hit.nonzero()[0], axis=0) * (1.0 / SCALE)).round().astype(np.int64)
-        inside = np.all((cr >= 0) & (cr < size), axis=1)  # column and row both in the image
-        cr = cr.take(inside.nonzero()[0], axis=0)
-        if self._dot is None:
-            image[cr[:, 1], cr[:, 0], 0] = 255
-        else:
-            points = np.zeros((size, size), np.uint8)
-            points[cr[:, 1], cr[:, 0]] = 255
-            dots: np.ndarray = cv2.dilate(points, self._dot)
-            image[:, :, 0] |= dots
+        mark_hits(image, ends.take(hit.nonzero()[0], axis=0), self._dot)
         return image
 
 
@@ -304,9 +322,7 @@ class StateSensor(Sensor):
 
     def __init__(self, config: DrivingConfig) -> None:
         super().__init__(config)
-        bound = config.out_lane_thres
-        self.low = np.array([-bound, -1.0, -5.0, 0.0], np.float32)
-        self.high = np.array([bound, 1.0, 30.0, 1.0], np.float32)
+        self.low, self.high = state_bounds(config.out_lane_thres)
 
     def space(self) -> spaces.Box:
         return spaces.Box(self.low, self.high, dtype=np.float32)
