@@ -125,12 +125,12 @@ sb3_cv_rl/DrivingBook-v0:
 # Pong from the book's 80x80 frames, 4 stacked (sb3_cv_rl/Pong-v0). rl-zoo3's Atari settings
 # (train every 4, Huber loss, target network every 1,000 steps: the book's "fixed targets",
 # epsilon falling linearly to 0.01) with a sample budget cut for a CPU: learning starts at
-# 10,000 steps instead of 100,000, epsilon reaches 0.01 after 100,000 of 500,000 steps, and the buffer
+# 10,000 steps instead of 100,000, epsilon reaches 0.01 after 100,000 of 1,000,000 steps, and the buffer
 # holds 100,000 transitions stored once (optimize_memory_usage: 25.6 KB each, 2.6 GB).
 # SB3 cannot bootstrap after time-limit ends with optimize_memory_usage; a Pong game ends
 # at 21 points long before ALE's 108,000-frame limit.
 sb3_cv_rl/Pong-v0:
-  n_timesteps: 500000
+  n_timesteps: 1000000
   eval_episodes: 20
   policy: CnnPolicy
   double_q: true
@@ -145,7 +145,7 @@ sb3_cv_rl/Pong-v0:
   train_freq: 4
   gradient_steps: 1
   target_update_interval: 1000
-  exploration_fraction: 0.2
+  exploration_fraction: 0.1
   exploration_final_eps: 0.01
   optimize_memory_usage: true
   replay_buffer_kwargs:
