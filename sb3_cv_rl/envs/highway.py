@@ -19,6 +19,9 @@ reads the ego and the road after each step and builds the same keys as
   (``delta_yaw`` positive when the car points right of the lane), speed [m/s], and 1 when a car
   or obstacle is ahead in the lane within 15 m (centre to centre, along the lane).
 
+``frame_stack=N`` stacks the last N frames of every key along its channel axis, oldest first,
+as in the driving world.
+
 highway-env's world has y pointing down the screen, so a heading that grows turns right; the
 adapter converts to the driving world's frame (y up) where the two differ.
 
@@ -45,6 +48,7 @@ from sb3_cv_rl.envs.driving.geometry import wrap_angle
 from sb3_cv_rl.envs.driving.rendering import SHIFT, EgoWindow, has_display, panel
 from sb3_cv_rl.envs.driving.sensors import mark_hits, state_bounds
 from sb3_cv_rl.envs.driving.simulation import VEHICLE_FRONT_DISTANCE
+from sb3_cv_rl.envs.frame_stack import FrameStack
 from sb3_cv_rl.keys import reject_unknown_keys
 
 SENSOR_NAMES = ("camera", "lidar", "lidar_scan", "state")
@@ -68,6 +72,7 @@ class HighwayConfig:
     lidar_scan_beams: int = 64  # beams (highway-env's LidarObservation cells)
     lidar_scan_range: float = 50.0  # [m] range of the beams
     out_lane_thres: float = 2.0  # [m] bound of the state's lateral_distance
+    frame_stack: int = 1  # the last N frames of every key, stacked along its channel axis, oldest first
 
     def __post_init__(self) -> None:
         self.observations = tuple(self.observations)
@@ -85,6 +90,9 @@ class HighwayConfig:
         for name in ("obs_size", "lidar_scan_beams"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name}={getattr(self, name)!r} must be a positive integer")
+        stack = self.frame_stack
+        if not isinstance(stack, int) or isinstance(stack, bool) or not 1 <= stack <= 16:
+            raise ValueError(f"frame_stack={self.frame_stack!r} must be an int in [1, 16]")
         if self.obs_size < 36 and ({"camera", "lidar"} & set(self.observations)):
             raise ValueError(f"obs_size={self.obs_size} is too small: SB3 treats images from 36 px up as images")
         for name in ("obs_range", "lidar_scan_range", "out_lane_thres"):
@@ -203,7 +211,11 @@ class HighwayAdapterEnv(gym.Env):
         self.metadata = {**self.metadata, "render_fps": int(self._inner.config["policy_frequency"])}
         self.action_space = self._inner.action_space
         self._state_low, self._state_high = state_bounds(settings.out_lane_thres)
-        self.observation_space = spaces.Dict({name: self._space(name) for name in settings.observations})
+        self.observation_space: spaces.Space = spaces.Dict({name: self._space(name)
+                                                            for name in settings.observations})
+        self._stack = FrameStack(self.observation_space, settings.frame_stack) if settings.frame_stack > 1 else None
+        if self._stack is not None:
+            self.observation_space = self._stack.observation_space
         self._lidar: Any = None  # highway-env's LidarObservation, made with the first road
         self._viewer: Any = None  # highway-env's offscreen viewer of the camera
         self._road: RoadDrawing | None = None
@@ -266,11 +278,17 @@ class HighwayAdapterEnv(gym.Env):
               ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         super().reset(seed=seed)
         _, info = self._guarded(lambda: self._inner.reset(seed=seed, options=options))
-        return self._observe(), self._info(info)
+        observation = self._observe()
+        if self._stack is not None:
+            observation = self._stack.reset(observation)
+        return observation, self._info(info)
 
     def step(self, action: Any) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         _, reward, terminated, truncated, info = self._inner.step(action)
-        return self._observe(), float(reward), bool(terminated), bool(truncated), self._info(info)
+        observation = self._observe()
+        if self._stack is not None:
+            observation = self._stack.add(observation)
+        return observation, float(reward), bool(terminated), bool(truncated), self._info(info)
 
     def _info(self, info: dict[str, Any]) -> dict[str, Any]:
         info = dict(info)

@@ -101,6 +101,7 @@ class DrivingConfig:
     display_route: bool = True  # draw the route in the bird-eye view and the LIDAR image
     # --- ours ---
     observations: tuple[str, ...] = ("camera", "lidar", "state")
+    frame_stack: int = 1  # the last N frames of every key, stacked along its channel axis, oldest first
     obs_size: int = None  # type: ignore[assignment]  # [px] side of every image observation (default 64)
     route_length: float = 600.0  # [m] of the ego's route; reaching its end ends the episode
     waypoint_spacing: float = 4.0  # [m] between route waypoints
@@ -219,6 +220,7 @@ class DrivingConfig:
         _check(self, "observations", len(self.observations) > 0 and len(set(self.observations)) == len(
             self.observations) and all(o in SENSOR_NAMES for o in self.observations),
             f"a non-empty list of distinct names from {list(SENSOR_NAMES)}")
+        _check(self, "frame_stack", integer(self.frame_stack, 1, 16), "an int in [1, 16]")
         _check(self, "route_length", _positive(self.route_length) and self.route_length <= 1e5,
                "a number in (0, 100000] metres")
         _check(self, "waypoint_spacing", _positive(self.waypoint_spacing) and self.waypoint_spacing <= 50,

@@ -16,6 +16,7 @@ from sb3_cv_rl.envs.driving.road import build_town
 from sb3_cv_rl.envs.driving.route import Route, heading_error
 from sb3_cv_rl.envs.driving.sensors import SENSORS, Scene, Sensor
 from sb3_cv_rl.envs.driving.simulation import Simulation
+from sb3_cv_rl.envs.frame_stack import FrameStack
 
 #: The keys of ``info`` after ``step`` (``reset`` gives the same ones but ``rewards``).
 INFO_KEYS = ("route_completion", "collision", "distance", "speed", "lateral_distance",
@@ -61,6 +62,10 @@ class DrivingEnv(gym.Env):
       (clipped): ``lateral_distance`` [m] from the route's lane centre (positive to the right),
       ``-delta_yaw`` [rad] (delta_yaw positive when the car points right of the lane), speed
       [m/s], ``vehicle_front`` (1 when a car or walker is ahead in the lane within 15 m).
+
+    ``frame_stack=N`` (default 1) stacks the last N frames of every key along its channel axis,
+    oldest first: images (S, S, 3N), ``state`` (4N,); ``reset`` fills the stack with the first
+    frame. Stacked frames show motion: a car crossing ahead, the ego's own acceleration.
 
     ## Starting State
     ``task_mode="random"``: the ego stands still at a random place on a random road lane, with a
@@ -116,7 +121,10 @@ class DrivingEnv(gym.Env):
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / config.dt))}
         self.sensors: dict[str, Sensor] = {name: SENSORS[name](config) for name in config.observations}
-        self.observation_space = spaces.Dict({name: s.space() for name, s in self.sensors.items()})
+        self.observation_space: spaces.Space = spaces.Dict({name: s.space() for name, s in self.sensors.items()})
+        self._stack = FrameStack(self.observation_space, config.frame_stack) if config.frame_stack > 1 else None
+        if self._stack is not None:
+            self.observation_space = self._stack.observation_space
         if config.discrete:
             self.action_space: spaces.Space = spaces.Discrete(config.n_actions)
         else:
@@ -165,6 +173,8 @@ class DrivingEnv(gym.Env):
         self._collision = False
         self._measure_lane()
         observation = self._observe()
+        if self._stack is not None:
+            observation = self._stack.reset(observation)
         info = self._info()
         del info["rewards"]
         if self.render_mode == "human":
@@ -181,6 +191,8 @@ class DrivingEnv(gym.Env):
         terminated = self._is_terminated()
         truncated = not terminated and self._is_truncated()
         observation = self._observe()
+        if self._stack is not None:
+            observation = self._stack.add(observation)
         info = self._info()
         info["rewards"] = rewards
         if self.render_mode == "human":
