@@ -1,13 +1,13 @@
 #!/usr/bin/env bash
 # Train the Pong-v0 preset for a fixed budget of env steps and print its score curve.
 #
-#   benchmarks/pong_learn.sh                    # 500,000 steps (the preset) on the CPU
+#   benchmarks/pong_learn.sh                    # 1,000,000 steps (the preset) on the CPU
 #   benchmarks/pong_learn.sh 200000 cuda        # a GPU run: steps, then --device
 #
 # The run folder goes under runs/pong_learn/; the curve is benchmarks/score_curve.py's table.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-steps="${1:-500000}"
+steps="${1:-1000000}"
 device="${2:-auto}"
 python=".venv/bin/python"
 [ -x "$python" ] || python="python3"
