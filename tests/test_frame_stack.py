@@ -88,6 +88,18 @@ def test_bad_settings_are_clear_errors():
         FrameStack(spaces.Box(0, 1, (3,)), 0)
     with pytest.raises(ValueError, match=r"shape \(2, 3\)"):
         FrameStack(spaces.Box(0, 1, (2, 3)), 2)
+    # 12 frames of 3 channels on 36 px: SB3 would read (36, 36, 36) as channel-first
+    with pytest.raises(ValueError, match=r"gives \(36, 36, 36\): as many channels as pixels a side"):
+        FrameStack(spaces.Box(0, 255, (36, 36, 3), np.uint8), 12)
+    with pytest.raises(ValueError, match=r"as many channels"):
+        gym.make("sb3_cv_rl/Driving-v0", obs_size=36, frame_stack=13)
+
+
+def test_reset_and_add_take_frames_of_another_dtype_alike():
+    stack = FrameStack(spaces.Box(0, 255, (36, 36, 1), np.uint8), 2)
+    first = stack.reset(np.full((36, 36, 1), 7, np.int64))
+    second = stack.add(np.full((36, 36, 1), 9, np.int64))
+    assert first.dtype == second.dtype == np.uint8 and second[0, 0].tolist() == [7, 9]
 
 
 def test_driving_frame_stack_holds_the_unstacked_worlds_last_frames():

@@ -6,8 +6,9 @@ stacking for a ``Box`` or a ``Dict`` of them; the driving world and the highway 
 for their ``frame_stack`` setting, and :class:`StackFrames` wraps any other env with it.
 
 Images keep their layout: a channel-last (H, W, C) image becomes (H, W, n*C), a channel-first
-(C, H, W) one (n*C, H, W), the layout SB3's ``VecFrameStack`` gives; a vector (d,) becomes
-(n*d,). ``reset`` fills the stack with the first observation.
+(C, H, W) one (n*C, H, W), the layout SB3's ``VecFrameStack`` gives uint8 images; a vector (d,)
+becomes (n*d,). ``reset`` fills the stack with the first observation. A stack with as many
+channels as the image has pixels a side is refused: SB3 would take it for the other layout.
 """
 
 from __future__ import annotations
@@ -40,6 +41,10 @@ def stacked_box(space: spaces.Space, n_frames: int) -> spaces.Box:
     axis = channel_axis(space)
     low = np.concatenate([space.low] * n_frames, axis=axis)
     high = np.concatenate([space.high] * n_frames, axis=axis)
+    if low.ndim == 3 and low.shape[axis] >= min(side for i, side in enumerate(low.shape) if i != axis):
+        raise ValueError(f"stacking {n_frames} frames of shape {space.shape} gives {low.shape}: as many channels "
+                         "as pixels a side, which SB3 would read in the wrong layout; stack fewer frames or "
+                         "use larger images")
     return spaces.Box(low, high, dtype=space.dtype)
 
 
@@ -73,7 +78,7 @@ class FrameStack:
     def reset(self, observation: Any) -> Any:
         """The first stack of an episode: ``n_frames`` copies of ``observation``."""
         for key, frames in self._frames.items():
-            np.concatenate([self._part(observation, key)] * self.n_frames, axis=self._axes[key], out=frames)
+            frames[...] = np.concatenate([self._part(observation, key)] * self.n_frames, axis=self._axes[key])
         return self._stacked(observation)
 
     def add(self, observation: Any) -> Any:
