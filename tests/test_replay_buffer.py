@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from gymnasium import spaces
 from stable_baselines3 import DQN
-from stable_baselines3.common.buffers import DictReplayBuffer
+from stable_baselines3.common.buffers import DictReplayBuffer, NStepReplayBuffer
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import sb3_cv_rl  # noqa: F401
@@ -119,6 +119,82 @@ def test_every_valid_slot_holds_the_dict_buffers_transition_after_wrapping(n_env
     assert lean.pos not in drawn
     # final observations of overwritten slots were dropped
     assert len(lean.final_observations) == int(lean.has_final.sum())
+
+
+class VectorKey:
+    """Feeds the ``vector`` key alone to a Box buffer (SB3's NStepReplayBuffer, the reference)."""
+
+    def __init__(self, buffer) -> None:
+        self.buffer = buffer
+
+    def add(self, obs, next_obs, *rest) -> None:
+        self.buffer.add(obs["vector"], next_obs["vector"], *rest)
+
+
+@pytest.mark.parametrize("n_envs, size, steps", [(1, 400, 300), (4, 1600, 300), (1, 50, 173), (4, 200, 173)])
+def test_n_step_returns_equal_sb3s_n_step_buffer(n_envs, size, steps):
+    gamma = 0.9
+    reference = NStepReplayBuffer(size, SPACE["vector"], spaces.Discrete(3), device="cpu", n_envs=n_envs,
+                                  n_steps=3, gamma=gamma)
+    lean = LeanDictReplayBuffer(size, SPACE, spaces.Discrete(3), device="cpu", n_envs=n_envs, n_steps=3, gamma=gamma)
+    fill([lean, VectorKey(reference)], n_envs, steps)
+    slots = lean.buffer_size
+    valid = [i for i in range(slots) if i != lean.pos] if lean.full else list(range(lean.pos))
+    inds = np.array(valid * 4 * n_envs)  # env indices are drawn at random
+    np.random.seed(0)
+    got = lean._get_samples(inds)
+    np.random.seed(0)
+    expected = reference._get_samples(inds)
+    np.testing.assert_array_equal(got.observations["vector"].numpy(), expected.observations.numpy())
+    np.testing.assert_array_equal(got.next_observations["vector"].numpy(), expected.next_observations.numpy())
+    np.testing.assert_array_equal(got.actions.numpy(), expected.actions.numpy())
+    np.testing.assert_array_equal(got.dones.numpy(), expected.dones.numpy())
+    np.testing.assert_allclose(got.rewards.numpy(), expected.rewards.numpy(), rtol=1e-6)
+    np.testing.assert_allclose(got.discounts.numpy(), expected.discounts.numpy(), rtol=1e-6)
+    # the other keys come from the same slots: the image encodes the vector's (episode, step)
+    episode, step = (np.rint(got.next_observations["vector"].numpy() * 10).T).astype(int)
+    np.testing.assert_array_equal(got.next_observations["image"][:, 0, 0, 0].numpy(), (episode * 31 + step) % 256)
+    discounts = got.discounts.numpy().ravel()
+    assert (np.isclose(discounts, gamma ** 3)).any() and (discounts > gamma ** 3 + 1e-6).any()
+    # returns cut by a time-limit truncation bootstrap from the episode's final observation
+    assert ((got.dones.numpy().ravel() == 0) & (step == 7) & (discounts > gamma ** 3 + 1e-6)).any()
+
+
+def test_one_step_samples_carry_no_discounts():
+    lean = LeanDictReplayBuffer(100, SPACE, spaces.Discrete(3), device="cpu")
+    fill([lean], 1, 30)
+    assert lean.sample(8).discounts is None
+    with pytest.raises(ValueError, match=r"n_steps=0: expected an int >= 1"):
+        LeanDictReplayBuffer(100, SPACE, spaces.Discrete(3), n_steps=0)
+
+
+def test_dqn_learns_with_n_step_returns_on_dict_observations():
+    from sb3_cv_rl.policies import DoubleDQN
+    from sb3_cv_rl.training.algorithms import dqn_kwargs
+
+    kwargs = dqn_kwargs({"n_steps": 3, "gamma": 0.9, "learning_starts": 20, "buffer_size": 200, "batch_size": 8},
+                        SPACE)
+    assert "n_steps" not in kwargs and kwargs["replay_buffer_kwargs"] == {"n_steps": 3, "gamma": 0.9}
+    model = DoubleDQN("MultiInputPolicy", DummyVecEnv([Counting, Counting]), seed=0, policy_kwargs=dict(net_arch=[8]),
+                      **kwargs)
+    model.learn(100)
+    assert model.replay_buffer.n_steps == 3 and model.replay_buffer.sample(4).discounts is not None
+
+
+def test_n_steps_for_box_observations_is_sb3s_and_bad_values_are_clear():
+    from sb3_cv_rl.errors import UsageError
+    from sb3_cv_rl.training.algorithms import dqn_kwargs, replay_memory
+
+    box = spaces.Box(0, 255, (4, 80, 80), np.uint8)
+    kwargs = dqn_kwargs({"n_steps": 3, "buffer_size": 1000}, box)
+    assert kwargs["n_steps"] == 3 and "replay_buffer_kwargs" not in kwargs  # SB3 builds NStepReplayBuffer
+    assert replay_memory(kwargs, box, spaces.Discrete(6))[1] == "NStepReplayBuffer with 3-step returns"
+    with pytest.raises(UsageError, match=r"n_steps=3 with optimize_memory_usage: .* add optimize_memory_usage=false"):
+        dqn_kwargs({"n_steps": 3, "optimize_memory_usage": True}, box)
+    with pytest.raises(UsageError, match=r"n_steps=3 needs SB3's own buffer or LeanDictReplayBuffer; DictReplayBuffer"):
+        dqn_kwargs({"n_steps": 3, "replay_buffer_class": "DictReplayBuffer"}, SPACE)
+    with pytest.raises(UsageError, match=r"n_steps must be a whole number >= 1, got 0"):
+        dqn_kwargs({"n_steps": 0}, box)
 
 
 def test_half_the_memory_of_dict_replay_buffer():

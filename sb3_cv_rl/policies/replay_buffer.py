@@ -6,6 +6,11 @@ observation of slot ``i`` is read from slot ``i + 1``, as ``optimize_memory_usag
 plain Boxes. At an episode end the following slot will hold the next episode's first
 observation, so the final observation (``terminal_observation``, which SB3 bootstraps from
 after a time-limit truncation) is kept aside until its slot is overwritten.
+
+With ``n_steps > 1`` it samples n-step returns, as SB3's ``NStepReplayBuffer`` does for plain
+Boxes (SB3 has none for Dict observations): the reward summed over the next ``n_steps``
+transitions, discounted, up to the first episode end or the newest transition, and the
+observation after the last of them with the discount ``gamma ** k`` for its value.
 """
 
 from __future__ import annotations
@@ -54,6 +59,9 @@ class LeanDictReplayBuffer(ReplayBuffer):
     :param n_envs: parallel envs.
     :param optimize_memory_usage: accepted for SB3's signature; the buffer is always lean.
     :param handle_timeout_termination: bootstrap after time-limit truncations (SB3's default).
+    :param n_steps: transitions summed into each sampled return (1: one-step returns).
+    :param gamma: the discount of the n-step returns (the algorithm's ``gamma``; unused with
+        ``n_steps=1``).
     """
 
     observation_space: spaces.Dict
@@ -62,10 +70,15 @@ class LeanDictReplayBuffer(ReplayBuffer):
 
     def __init__(self, buffer_size: int, observation_space: spaces.Dict, action_space: spaces.Space,
                  device: th.device | str = "auto", n_envs: int = 1, optimize_memory_usage: bool = False,
-                 handle_timeout_termination: bool = True) -> None:
+                 handle_timeout_termination: bool = True, n_steps: int = 1, gamma: float = 0.99) -> None:
         if not isinstance(observation_space, spaces.Dict):
             raise ValueError(f"LeanDictReplayBuffer needs a spaces.Dict observation space, got "
                              f"{observation_space}; use SB3's ReplayBuffer(optimize_memory_usage=True)")
+        if not isinstance(n_steps, int) or isinstance(n_steps, bool) or n_steps < 1:
+            raise ValueError(f"n_steps={n_steps!r}: expected an int >= 1")
+        if not 0.0 <= gamma <= 1.0:
+            raise ValueError(f"gamma={gamma!r}: expected a number in [0, 1]")
+        self.n_steps, self.gamma = n_steps, float(gamma)
         # ReplayBuffer.__init__ would allocate Box-shaped arrays: skip to BaseBuffer's
         super(ReplayBuffer, self).__init__(buffer_size, observation_space, action_space, device, n_envs=n_envs)
         self.buffer_size = max(buffer_size // n_envs, 1)
@@ -127,20 +140,43 @@ class LeanDictReplayBuffer(ReplayBuffer):
 
     def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> DictReplayBufferSamples:  # type: ignore[override]
         env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
-        following = (batch_inds + 1) % self.buffer_size
+        last, rewards, discounts = self._returns(batch_inds, env_indices, env)
+        following = (last + 1) % self.buffer_size
         obs = {key: store[batch_inds, env_indices] for key, store in self.observations.items()}
         next_obs = {key: store[following, env_indices] for key, store in self.observations.items()}
-        for i in np.flatnonzero(self.has_final[batch_inds, env_indices]):
-            final = self.final_observations[(int(batch_inds[i]), int(env_indices[i]))]
+        for i in np.flatnonzero(self.has_final[last, env_indices]):
+            final = self.final_observations[(int(last[i]), int(env_indices[i]))]
             for key in next_obs:
                 next_obs[key][i] = final[key]
         obs_, next_obs_ = self._normalize_obs(obs, env), self._normalize_obs(next_obs, env)
         assert isinstance(obs_, dict) and isinstance(next_obs_, dict)
-        dones = self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])
+        dones = self.dones[last, env_indices] * (1 - self.timeouts[last, env_indices])
         return DictReplayBufferSamples(
             observations={key: self.to_torch(value) for key, value in obs_.items()},
             actions=self.to_torch(self.actions[batch_inds, env_indices]),
             next_observations={key: self.to_torch(value) for key, value in next_obs_.items()},
             dones=self.to_torch(dones).reshape(-1, 1),
-            rewards=self.to_torch(self._normalize_reward(self.rewards[batch_inds, env_indices].reshape(-1, 1), env)),
+            rewards=self.to_torch(rewards),
+            discounts=None if discounts is None else self.to_torch(discounts),
         )
+
+    def _returns(self, batch_inds: np.ndarray, env_indices: np.ndarray, env: VecNormalize | None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """For each sampled transition: the slot of the last transition its return sums, the
+        return (N, 1), and the discount of the value after it (N, 1; None for one-step returns).
+
+        A return stops at the first episode end (termination or truncation) and at the newest
+        transition (``pos - 1``), whose successor is the oldest one once the buffer is full."""
+        if self.n_steps == 1:
+            return batch_inds, self._normalize_reward(self.rewards[batch_inds, env_indices].reshape(-1, 1), env), None
+        steps = np.arange(self.n_steps)
+        slots = (batch_inds[:, None] + steps) % self.buffer_size  # (N, n_steps)
+        envs = env_indices[:, None]
+        newest = (self.pos - 1) % self.buffer_size
+        ends = (self.dones[slots, envs] > 0) | (self.timeouts[slots, envs] > 0) | (slots == newest)
+        length = np.where(ends.any(axis=1), ends.argmax(axis=1) + 1, self.n_steps)  # transitions summed
+        summed = steps[None, :] < length[:, None]
+        weights = self.gamma ** steps.astype(np.float32) * summed
+        rewards = (self._normalize_reward(self.rewards[slots, envs], env) * weights).sum(axis=1, keepdims=True)
+        discounts = (self.gamma ** length.astype(np.float32)).reshape(-1, 1)
+        return slots[np.arange(len(batch_inds)), length - 1], rewards, discounts

@@ -111,12 +111,37 @@ def dqn_kwargs(learner_kwargs: dict[str, Any], observation_space: gym.spaces.Spa
         kwargs.setdefault("replay_buffer_class", "LeanDictReplayBuffer")
     if "replay_buffer_class" in kwargs:
         kwargs["replay_buffer_class"] = _resolve_class(kwargs["replay_buffer_class"], "replay_buffer_class")
+    _route_n_steps(kwargs)
     if isinstance(kwargs.get("policy_kwargs"), dict) and "features_extractor_class" in kwargs["policy_kwargs"]:
         policy_kwargs = dict(kwargs["policy_kwargs"])
         policy_kwargs["features_extractor_class"] = _resolve_class(
             policy_kwargs["features_extractor_class"], "policy_kwargs.features_extractor_class")
         kwargs["policy_kwargs"] = policy_kwargs
     return kwargs
+
+
+def _route_n_steps(kwargs: dict[str, Any]) -> None:
+    """``n_steps`` (n-step returns) where the buffer takes it: SB3 builds its own
+    ``NStepReplayBuffer`` for Box observations (which keeps next observations apart), the lean
+    Dict buffer takes ``n_steps`` and ``gamma`` itself."""
+    from sb3_cv_rl.policies import LeanDictReplayBuffer
+
+    n_steps = kwargs.get("n_steps", 1)
+    if isinstance(n_steps, bool) or not isinstance(n_steps, int) or n_steps < 1:
+        raise UsageError(f"n_steps must be a whole number >= 1, got {n_steps!r}")
+    if n_steps == 1:
+        return
+    buffer_class = kwargs.get("replay_buffer_class")
+    if isinstance(buffer_class, type) and issubclass(buffer_class, LeanDictReplayBuffer):
+        del kwargs["n_steps"]
+        kwargs["replay_buffer_kwargs"] = {**dict(kwargs.get("replay_buffer_kwargs") or {}), "n_steps": n_steps,
+                                          "gamma": kwargs.get("gamma", 0.99)}
+    elif buffer_class is not None:
+        raise UsageError(f"n_steps={n_steps} needs SB3's own buffer or LeanDictReplayBuffer; "
+                         f"{buffer_class.__name__} computes one-step returns")
+    elif kwargs.get("optimize_memory_usage"):
+        raise UsageError(f"n_steps={n_steps} with optimize_memory_usage: SB3's NStepReplayBuffer keeps "
+                         "next observations apart; add optimize_memory_usage=false")
 
 
 def check_dqn_values(kwargs: dict[str, Any]) -> None:
@@ -160,15 +185,19 @@ def check_dqn_values(kwargs: dict[str, Any]) -> None:
 
 def replay_memory(kwargs: dict[str, Any], observation_space: gym.spaces.Space,
                   action_space: gym.spaces.Space) -> tuple[int, str]:
-    """Bytes the replay buffer of these (resolved) DQN arguments will take, and its class name."""
-    from stable_baselines3.common.buffers import ReplayBuffer
+    """Bytes the replay buffer of these (resolved) DQN arguments will take, and its class name
+    (with its n-step returns, where it has them)."""
+    from stable_baselines3.common.buffers import NStepReplayBuffer, ReplayBuffer
 
     from sb3_cv_rl.policies import LeanDictReplayBuffer, replay_memory_bytes
 
-    buffer_class = kwargs.get("replay_buffer_class") or ReplayBuffer
+    buffer_class = kwargs.get("replay_buffer_class") or (NStepReplayBuffer if kwargs.get("n_steps", 1) > 1
+                                                         else ReplayBuffer)
     twice = not (issubclass(buffer_class, LeanDictReplayBuffer) or kwargs.get("optimize_memory_usage", False))
     size = int(kwargs.get("buffer_size", 1_000_000))
-    return replay_memory_bytes(observation_space, action_space, size, observations_twice=twice), buffer_class.__name__
+    n_steps = max(kwargs.get("n_steps", 1), dict(kwargs.get("replay_buffer_kwargs") or {}).get("n_steps", 1))
+    name = buffer_class.__name__ + (f" with {n_steps}-step returns" if n_steps > 1 else "")
+    return replay_memory_bytes(observation_space, action_space, size, observations_twice=twice), name
 
 
 def available_memory() -> int | None:
