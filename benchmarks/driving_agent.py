@@ -11,6 +11,7 @@ evaluation seeds for
   multi       DQN with MultiSensorExtractor, concat (train.py's preset)
   book-sum    DQN with the book's design: book CNNs, branches added (fusion="sum", 512 wide)
   stacked     multi on the last 3 frames of every key (frame_stack=3: motion, e.g. crossing cars)
+  n-step      multi with 3-step returns (n_steps=3 in LeanDictReplayBuffer)
 
 Every DQN agent is train.py's preset for the env with only the named change, trained through
 ``train()`` (run folders under --output), then evaluated on 20 episodes seeded 10,000 + seed.
@@ -55,6 +56,7 @@ AGENTS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
                                                                       "fusion_dim": 512},
                                         "net_arch": [256]}}),
     "stacked": ({"frame_stack": 3}, {}),
+    "n-step": ({}, {"n_steps": 3}),
 }
 NAMES = ["random", "rules", *AGENTS]
 
