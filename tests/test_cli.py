@@ -237,9 +237,9 @@ def test_train_pong_on_the_native_vector_env(run_cli, tmp_path):
     assert json.loads((run_dir / "summary.json").read_text())["total_timesteps"] == 2000
 
 
-def test_the_shipped_pong_agent_beats_a_random_player(run_cli):
+def test_the_shipped_pong_agent_wins_a_game(run_cli):
     figures, _ = evaluate_shipped(run_cli, "sb3_cv_rl-Pong-v0")
-    # the run's first evaluation game: lost 14-21 (random play loses 0-21 or 1-21)
-    assert figures["mean_return"] > -15
+    # the run's first evaluation game: won 21-8 (random play loses 0-21 or 1-21)
+    assert figures["mean_return"] > 0
     for name in ("best_model.zip", "model.zip"):
         assert (REPO_ROOT / "trained" / "sb3_cv_rl-Pong-v0" / name).stat().st_size < 20e6
