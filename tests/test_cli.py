@@ -11,7 +11,7 @@ from pathlib import Path
 
 import yaml
 
-from tests.conftest import REPO_ROOT
+from tests.conftest import REPO_ROOT, sigint_as_usual
 
 RUN_FILES_TABULAR = {"qtable.npz", "config.yaml", "progress.csv", "learning_curve.png", "summary.json",
                      "value_policy.png"}
@@ -100,7 +100,8 @@ def test_list_envs_prints_every_id_with_spaces(run_cli):
 def test_ctrl_c_leaves_a_usable_interrupted_run(tmp_path):
     command = [sys.executable, str(REPO_ROOT / "train.py"), "--env", "CartPole-v1", "--timesteps", "1000000",
                "--output", "out", "--no-progress", "--hyperparams", "learning_starts=100"]
-    process = subprocess.Popen(command, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    process = subprocess.Popen(command, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=sigint_as_usual)
     deadline = time.time() + 120
     while not list((tmp_path / "out").glob("*/.*.partial/config.yaml")) and time.time() < deadline:
         time.sleep(0.2)

@@ -15,14 +15,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.conftest import REPO_ROOT
+from tests.conftest import REPO_ROOT, sigint_as_usual
 
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONWARNINGS": "ignore::DeprecationWarning"}
 
 
 def start_run(tmp_path: Path, *args: str) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, str(REPO_ROOT / "train.py"), "--output", "out", "--no-progress", *args],
-                            cwd=tmp_path, env=ENV, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+                            cwd=tmp_path, env=ENV, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                            preexec_fn=sigint_as_usual)
 
 
 def stop_after_checkpoints(process: subprocess.Popen, checkpoints: int, sig: int) -> list[str]:
