@@ -52,7 +52,7 @@ class FrameStack:
     """The last ``n_frames`` observations of ``space`` (a ``Box``, or a ``Dict`` of them), stacked.
 
     :param space: the observation space of one frame.
-    :param n_frames: frames per stack, at least 1.
+    :param n_frames: frames per stack, at least 1 (1: observations pass through as they are).
     :param keys: for a ``Dict``, the keys to stack (default: all); the others pass through.
     """
 
@@ -77,22 +77,23 @@ class FrameStack:
 
     def reset(self, observation: Any) -> Any:
         """The first stack of an episode: ``n_frames`` copies of ``observation``."""
+        if self.n_frames == 1:
+            return observation
         for key, frames in self._frames.items():
             frames[...] = np.concatenate([self._part(observation, key)] * self.n_frames, axis=self._axes[key])
         return self._stacked(observation)
 
     def add(self, observation: Any) -> Any:
         """The stack after one more frame: the oldest frame dropped, ``observation`` last."""
+        if self.n_frames == 1:
+            return observation
         for key, frames in self._frames.items():
-            frame = self._part(observation, key)
-            axis, width = self._axes[key], frame.shape[self._axes[key]]
-            older = [slice(None)] * frames.ndim
-            newer = [slice(None)] * frames.ndim
-            older[axis], newer[axis] = slice(None, -width), slice(width, None)
-            frames[tuple(older)] = frames[tuple(newer)]
-            newest = [slice(None)] * frames.ndim
-            newest[axis] = slice(-width, None)
-            frames[tuple(newest)] = frame
+            axis = self._axes[key]
+            frame = np.moveaxis(self._part(observation, key), axis, 0)
+            stack = np.moveaxis(frames, axis, 0)  # a view: the channels first
+            width = len(frame)
+            stack[:-width] = stack[width:]
+            stack[-width:] = frame
         return self._stacked(observation)
 
     def _part(self, observation: Any, key: str) -> np.ndarray:

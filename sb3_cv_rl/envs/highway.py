@@ -213,9 +213,8 @@ class HighwayAdapterEnv(gym.Env):
         self._state_low, self._state_high = state_bounds(settings.out_lane_thres)
         self.observation_space: spaces.Space = spaces.Dict({name: self._space(name)
                                                             for name in settings.observations})
-        self._stack = FrameStack(self.observation_space, settings.frame_stack) if settings.frame_stack > 1 else None
-        if self._stack is not None:
-            self.observation_space = self._stack.observation_space
+        self._stack = FrameStack(self.observation_space, settings.frame_stack)
+        self.observation_space = self._stack.observation_space
         self._lidar: Any = None  # highway-env's LidarObservation, made with the first road
         self._viewer: Any = None  # highway-env's offscreen viewer of the camera
         self._road: RoadDrawing | None = None
@@ -279,15 +278,13 @@ class HighwayAdapterEnv(gym.Env):
         super().reset(seed=seed)
         _, info = self._guarded(lambda: self._inner.reset(seed=seed, options=options))
         observation = self._observe()
-        if self._stack is not None:
-            observation = self._stack.reset(observation)
+        observation = self._stack.reset(observation)
         return observation, self._info(info)
 
     def step(self, action: Any) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         _, reward, terminated, truncated, info = self._inner.step(action)
         observation = self._observe()
-        if self._stack is not None:
-            observation = self._stack.add(observation)
+        observation = self._stack.add(observation)
         return observation, float(reward), bool(terminated), bool(truncated), self._info(info)
 
     def _info(self, info: dict[str, Any]) -> dict[str, Any]:

@@ -167,8 +167,6 @@ class LeanDictReplayBuffer(ReplayBuffer):
 
         A return stops at the first episode end (termination or truncation) and at the newest
         transition (``pos - 1``), whose successor is the oldest one once the buffer is full."""
-        if self.n_steps == 1:
-            return batch_inds, self._normalize_reward(self.rewards[batch_inds, env_indices].reshape(-1, 1), env), None
         steps = np.arange(self.n_steps)
         slots = (batch_inds[:, None] + steps) % self.buffer_size  # (N, n_steps)
         envs = env_indices[:, None]
@@ -178,5 +176,5 @@ class LeanDictReplayBuffer(ReplayBuffer):
         summed = steps[None, :] < length[:, None]
         weights = self.gamma ** steps.astype(np.float32) * summed
         rewards = (self._normalize_reward(self.rewards[slots, envs], env) * weights).sum(axis=1, keepdims=True)
-        discounts = (self.gamma ** length.astype(np.float32)).reshape(-1, 1)
+        discounts = (self.gamma ** length.astype(np.float32)).reshape(-1, 1) if self.n_steps > 1 else None
         return slots[np.arange(len(batch_inds)), length - 1], rewards, discounts

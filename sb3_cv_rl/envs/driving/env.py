@@ -122,9 +122,8 @@ class DrivingEnv(gym.Env):
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / config.dt))}
         self.sensors: dict[str, Sensor] = {name: SENSORS[name](config) for name in config.observations}
         self.observation_space: spaces.Space = spaces.Dict({name: s.space() for name, s in self.sensors.items()})
-        self._stack = FrameStack(self.observation_space, config.frame_stack) if config.frame_stack > 1 else None
-        if self._stack is not None:
-            self.observation_space = self._stack.observation_space
+        self._stack = FrameStack(self.observation_space, config.frame_stack)
+        self.observation_space = self._stack.observation_space
         if config.discrete:
             self.action_space: spaces.Space = spaces.Discrete(config.n_actions)
         else:
@@ -173,8 +172,7 @@ class DrivingEnv(gym.Env):
         self._collision = False
         self._measure_lane()
         observation = self._observe()
-        if self._stack is not None:
-            observation = self._stack.reset(observation)
+        observation = self._stack.reset(observation)
         info = self._info()
         del info["rewards"]
         if self.render_mode == "human":
@@ -191,8 +189,7 @@ class DrivingEnv(gym.Env):
         terminated = self._is_terminated()
         truncated = not terminated and self._is_truncated()
         observation = self._observe()
-        if self._stack is not None:
-            observation = self._stack.add(observation)
+        observation = self._stack.add(observation)
         info = self._info()
         info["rewards"] = rewards
         if self.render_mode == "human":
