@@ -192,7 +192,7 @@ def _make_env_for(env_id: str, env_kwargs: dict, record: bool):
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    from sb3_cv_rl.training.evaluation import evaluate
+    from sb3_cv_rl.training.evaluation import evaluate, figures_text
     from sb3_cv_rl.training.loading import load_learner, locate_model, read_run_config
     from sb3_cv_rl.training.trainer import EVAL_SEED_OFFSET
     from sb3_cv_rl.training.video import save_gif
@@ -218,11 +218,8 @@ def run_evaluate(args: argparse.Namespace) -> int:
     if args.record:
         summary["recorded"] = str(save_gif(result.frames, args.record, fps=args.fps))
     print(json.dumps(summary, indent=2))
-    line = f"{env_id} {algo}: mean return {summary['mean_return']:.3f} ± {summary['std_return']:.3f}"
-    for key, label in (("success_rate", "success"), ("route_completion", "route"), ("collision_rate", "collisions")):
-        if key in summary:
-            line += f", {label} {summary[key]:.3f}"
-    print(line + f" over {result.episodes} episodes" + (f" | GIF: {summary['recorded']}" if args.record else ""))
+    gif = f" | GIF: {summary['recorded']}" if args.record else ""
+    print(f"{env_id} {algo}: {figures_text(summary)} over {result.episodes} episodes{gif}")
     return 0
 
 

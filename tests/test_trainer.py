@@ -53,7 +53,7 @@ def test_summary_line_mentions_every_figure():
     line = summary_line({"env_id": "E", "algo": "dqn", "seed": 1, "mean_return": 2.0, "std_return": 0.5,
                          "success_rate": 0.25, "route_completion": 0.5, "collision_rate": 0.1,
                          "eval_episodes": 4, "total_timesteps": 10, "wall_time_s": 1.0, "run_dir": "runs/x"})
-    assert line == ("E dqn seed 1: mean return 2.000 ± 0.500 success 0.250 route 0.500 collisions 0.100 "
+    assert line == ("E dqn seed 1: mean return 2.000 ± 0.500, success 0.250, route 0.500, collisions 0.100 "
                     "over 4 episodes | 10 steps in 1.0 s | runs/x")
 
 

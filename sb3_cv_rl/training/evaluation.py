@@ -18,6 +18,7 @@ class EvaluationResult:
     successes: list[bool] = field(default_factory=list)
     route_completions: list[float] = field(default_factory=list)
     collisions: list[bool] = field(default_factory=list)
+    ends: list[str] = field(default_factory=list)
     frames: list[np.ndarray] = field(default_factory=list)
 
     @property
@@ -26,7 +27,8 @@ class EvaluationResult:
 
     def summary(self) -> dict[str, Any]:
         """``mean_return``, ``std_return`` and, where the env defines them, ``success_rate``,
-        ``route_completion`` and ``collision_rate``."""
+        ``route_completion`` and ``collision_rate``; ``episode_ends``, how many episodes ended
+        which way (:func:`episode_end`), the most frequent first."""
         result: dict[str, Any] = {
             "eval_episodes": self.episodes,
             "mean_return": float(np.mean(self.returns)) if self.returns else None,
@@ -39,7 +41,21 @@ class EvaluationResult:
             result["route_completion"] = float(np.mean(self.route_completions))
         if self.collisions:
             result["collision_rate"] = float(np.mean(self.collisions))
+        if self.ends:
+            labels, counts = np.unique(self.ends, return_counts=True)
+            order = sorted(range(len(labels)), key=lambda i: (-counts[i], labels[i]))
+            result["episode_ends"] = {str(labels[i]): int(counts[i]) for i in order}
         return result
+
+
+def figures_text(summary: dict[str, Any]) -> str:
+    """An evaluation's figures in words: ``mean return R ± S`` and, where the summary has them,
+    success, route completion and collision rate."""
+    parts = [f"mean return {summary['mean_return']:.3f} ± {summary['std_return']:.3f}"]
+    for key, label in (("success_rate", "success"), ("route_completion", "route"), ("collision_rate", "collisions")):
+        if summary.get(key) is not None:
+            parts.append(f"{label} {summary[key]:.3f}")
+    return ", ".join(parts)
 
 
 class RandomAgent:
@@ -76,6 +92,19 @@ def episode_success(env: gym.Env, info: dict[str, Any], terminated: bool) -> boo
     if desc is not None and hasattr(env.unwrapped, "s"):
         return bool(terminated and desc.ravel()[int(env.unwrapped.s)] == b"G")
     return None
+
+
+def episode_end(info: dict[str, Any], terminated: bool, success: bool | None) -> str:
+    """How an episode that just ended ended: ``"collision: KIND"`` where ``info["collision"]``
+    names what was hit (``"collision"`` where it is only True), ``"success"``, ``"time limit"``
+    (truncated), or ``"terminated"`` (any other end the env decides: in the driving world, the
+    ego out of its lane)."""
+    collision = info.get("collision")
+    if collision:
+        return f"collision: {collision}" if isinstance(collision, str) else "collision"
+    if success:
+        return "success"
+    return "terminated" if terminated else "time limit"
 
 
 def evaluate(
@@ -127,6 +156,7 @@ def evaluate(
             result.route_completions.append(float(info["route_completion"]))
         if "collision" in info:
             result.collisions.append(bool(info["collision"]))
+        result.ends.append(episode_end(info, terminated, success))
         if bar is not None:
             bar.update(1)
     if bar is not None:

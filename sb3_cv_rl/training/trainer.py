@@ -34,7 +34,7 @@ from sb3_cv_rl.training.checkpoints import (
 )
 from sb3_cv_rl.training.env_factory import make_env, make_vec_env, resolve_env_id
 from sb3_cv_rl.training.episode_log import EpisodeLog, RecordEpisodes
-from sb3_cv_rl.training.evaluation import evaluate, grid_map
+from sb3_cv_rl.training.evaluation import evaluate, figures_text, grid_map
 from sb3_cv_rl.training.loading import load_model, load_weights, read_run_config
 from sb3_cv_rl.training.presets import Preset, resolve_preset
 
@@ -132,10 +132,7 @@ def summary_line(summary: dict[str, Any]) -> str:
     """The one-line summary ``train.py`` prints last."""
     parts = [f"{summary['env_id']} {summary['algo']} seed {summary['seed']}:"]
     if summary.get("mean_return") is not None:
-        parts.append(f"mean return {summary['mean_return']:.3f} ± {summary['std_return']:.3f}")
-    for key, label in (("success_rate", "success"), ("route_completion", "route"), ("collision_rate", "collisions")):
-        if summary.get(key) is not None:
-            parts.append(f"{label} {summary[key]:.3f}")
+        parts.append(figures_text(summary))
     parts.append(f"over {summary['eval_episodes']} episodes |")
     parts.append(f"{summary['total_timesteps']} steps in {summary['wall_time_s']:.1f} s |")
     if summary.get("interrupted"):

@@ -1,0 +1,58 @@
+"""Evaluation: how episodes end, counted per end, on an env whose ends the test scripts."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from sb3_cv_rl.training.evaluation import RandomAgent, evaluate, figures_text
+
+
+class ScriptedEnds(gym.Env):
+    """Episode k ends after one step the way ``ENDS[k % len(ENDS)]`` says, with the info keys
+    of the driving world."""
+
+    ENDS = ("vehicle", "success", "out", "time", "vehicle", "walker", True, "out")
+
+    def __init__(self) -> None:
+        self.observation_space = spaces.Box(0.0, 1.0, (1,), np.float32)
+        self.action_space = spaces.Discrete(2)
+        self.episode = -1
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict]:
+        super().reset(seed=seed)
+        self.episode += 1
+        return np.zeros(1, np.float32), {}
+
+    def step(self, action: int) -> tuple[Any, float, bool, bool, dict]:
+        end = self.ENDS[self.episode % len(self.ENDS)]
+        collision = end if end in ("vehicle", "walker", True) else False
+        info = {"collision": collision, "is_success": end == "success", "route_completion": 0.5}
+        return np.zeros(1, np.float32), 1.0, end != "time", end == "time", info
+
+
+def test_episode_ends_are_counted_per_end_most_frequent_first():
+    env = ScriptedEnds()
+    result = evaluate(RandomAgent(env.action_space), env, n_episodes=9)
+    summary = result.summary()
+    assert summary["episode_ends"] == {"collision: vehicle": 3, "collision": 1, "collision: walker": 1,
+                                       "success": 1, "terminated": 2, "time limit": 1}
+    assert list(summary["episode_ends"])[:2] == ["collision: vehicle", "terminated"]
+    assert summary["collision_rate"] == 5 / 9 and summary["success_rate"] == 1 / 9
+
+
+def test_an_env_without_collisions_ends_by_termination_or_time_limit():
+    env = gym.make("CartPole-v1", max_episode_steps=5)
+    summary = evaluate(RandomAgent(env.action_space), env, n_episodes=4, seed=0).summary()
+    assert sum(summary["episode_ends"].values()) == 4
+    assert set(summary["episode_ends"]) <= {"terminated", "time limit"}
+    assert "collision_rate" not in summary
+
+
+def test_figures_text_names_the_figures_the_summary_has():
+    assert figures_text({"mean_return": 2.0, "std_return": 0.5}) == "mean return 2.000 ± 0.500"
+    assert figures_text({"mean_return": 2.0, "std_return": 0.5, "route_completion": 0.25, "collision_rate": 0.1}) \
+        == "mean return 2.000 ± 0.500, route 0.250, collisions 0.100"
