@@ -12,14 +12,15 @@ evaluation seeds for
   book-sum    DQN with the book's design: book CNNs, branches added (fusion="sum", 512 wide)
   stacked     multi on the last 3 frames of every key (frame_stack=3: motion, e.g. crossing cars)
   n-step      multi with 3-step returns (n_steps=3 in LeanDictReplayBuffer)
+  n-step-10   multi with 10-step returns (n_steps=10)
 
 Every DQN agent is train.py's preset for the env with only the named change, trained through
 ``train()`` (run folders under --output), then evaluated on 20 episodes seeded 10,000 + seed.
 Each agent's figures are saved as ``<output>/results/<agent>-<steps>-s<seed>.json`` when it
 is done, and the Markdown table (route completion, collision rate, mean return, train steps/s,
-wall time; medians over seeds) and the plot of every agent's learning curves cover every result
-saved there for the same number of steps. So agents can run in separate processes (one per
-core) and the last one prints the whole table.
+wall time; medians over seeds; how the evaluation episodes of all seeds ended) and the plot of
+every agent's learning curves cover every result saved there for the same number of steps.
+So agents can run in separate processes (one per core) and the last one prints the whole table.
 
     python benchmarks/driving_agent.py                          # 200k steps, seed 0, all agents
     python benchmarks/driving_agent.py --steps 100k --agents state multi
@@ -57,6 +58,7 @@ AGENTS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
                                         "net_arch": [256]}}),
     "stacked": ({"frame_stack": 3}, {}),
     "n-step": ({}, {"n_steps": 3}),
+    "n-step-10": ({}, {"n_steps": 10}),
 }
 NAMES = ["random", "rules", *AGENTS]
 
@@ -162,6 +164,16 @@ def fmt(values: list[float | None], spec: str) -> str:
     return text if len(present) == 1 else f"{text} [{format(min(present), spec)}–{format(max(present), spec)}]"
 
 
+def ends_text(runs: list[dict[str, Any]]) -> str:
+    """How the evaluation episodes of all seeds ended, e.g. ``vehicle 12, success 5, out of lane 3``."""
+    counts: dict[str, int] = {}
+    for run in runs:
+        for end, count in run.get("episode_ends", {}).items():
+            label = end.removeprefix("collision: ").replace("terminated", "out of lane")
+            counts[label] = counts.get(label, 0) + count
+    return ", ".join(f"{end} {n}" for end, n in sorted(counts.items(), key=lambda item: -item[1])) or "–"
+
+
 def main() -> None:
     parser = Parser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=_timesteps, default=200_000, help="training steps per agent (default 200k)")
@@ -192,13 +204,13 @@ def main() -> None:
 
     print(f"{ENV_ID}, {args.steps:,} training steps, seeds {seeds}, {EVAL_EPISODES} deterministic "
           f"evaluation episodes seeded 10,000 + seed; medians over seeds [min–max]\n")
-    print("| agent | route completion | collision rate | mean return | train steps/s | wall time (s) |")
-    print("| --- | ---: | ---: | ---: | ---: | ---: |")
+    print("| agent | route completion | collision rate | mean return | train steps/s | wall time (s) | episode ends |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: | --- |")
     for name, runs in results.items():
         speeds = [s["total_timesteps"] / s["wall_time_s"] if s["wall_time_s"] else None for s in runs]
         print(f"| {name} | {fmt([s['route_completion'] for s in runs], '.3f')} | "
               f"{fmt([s['collision_rate'] for s in runs], '.2f')} | {fmt([s['mean_return'] for s in runs], '.0f')} | "
-              f"{fmt(speeds, '.0f')} | {fmt([s['wall_time_s'] for s in runs], '.0f')} |")
+              f"{fmt(speeds, '.0f')} | {fmt([s['wall_time_s'] for s in runs], '.0f')} | {ends_text(runs)} |")
     if curves:
         print(f"\nlearning curves: {args.plot}")
 
