@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -42,9 +43,8 @@ class EvaluationResult:
         if self.collisions:
             result["collision_rate"] = float(np.mean(self.collisions))
         if self.ends:
-            labels, counts = np.unique(self.ends, return_counts=True)
-            order = sorted(range(len(labels)), key=lambda i: (-counts[i], labels[i]))
-            result["episode_ends"] = {str(labels[i]): int(counts[i]) for i in order}
+            counts = Counter(self.ends).items()
+            result["episode_ends"] = dict(sorted(counts, key=lambda item: (-item[1], item[0])))
         return result
 
 
