@@ -32,6 +32,7 @@ from __future__ import annotations
 import csv
 import json
 import statistics
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -166,12 +167,11 @@ def fmt(values: list[float | None], spec: str) -> str:
 
 def ends_text(runs: list[dict[str, Any]]) -> str:
     """How the evaluation episodes of all seeds ended, e.g. ``vehicle 12, success 5, out of lane 3``."""
-    counts: dict[str, int] = {}
+    counts: Counter[str] = Counter()
     for run in runs:
         for end, count in run.get("episode_ends", {}).items():
-            label = end.removeprefix("collision: ").replace("terminated", "out of lane")
-            counts[label] = counts.get(label, 0) + count
-    return ", ".join(f"{end} {n}" for end, n in sorted(counts.items(), key=lambda item: -item[1])) or "–"
+            counts[end.removeprefix("collision: ").replace("terminated", "out of lane")] += count
+    return ", ".join(f"{end} {n}" for end, n in counts.most_common()) or "–"
 
 
 def main() -> None:
