@@ -137,11 +137,14 @@ def test_check_env_and_a_few_hundred_dqn_steps(preprocessing):
 
 
 def test_native_vec_env_matches_the_single_env_pipeline():
+    from stable_baselines3.common.utils import check_for_correct_spaces
+    from stable_baselines3.common.vec_env import VecCheckNan
+
     venv = make_atari_vec_env("ALE/Pong-v5", n_envs=3, seed=0, preprocessing="nature")
     assert isinstance(venv, AtariVecEnvAdapter)
     single = make_atari_env(preprocessing="nature")
-    assert venv.observation_space == single.observation_space
-    assert venv.action_space == single.action_space
+    check_for_correct_spaces(venv, single.observation_space, single.action_space)
+    VecCheckNan(venv, raise_exception=True).reset()  # SB3's check of every observation
     obs = venv.reset()
     assert obs.shape == (3, 4, 84, 84) and obs.dtype == np.uint8
     obs, rewards, dones, infos = venv.step(np.zeros(3, dtype=np.int64))
@@ -182,6 +185,49 @@ def test_native_vec_env_gives_final_observations_and_truncation_flags():
             assert "terminal_observation" not in infos[env]
         last = obs
     assert len(ends) == 2 and all(95 <= step <= 105 for step in ends)
+
+
+def test_native_vec_env_ends_a_lost_game_as_terminated_not_truncated():
+    venv = native_atari_vec_env("ALE/Pong-v5", n_envs=1, seed=0)
+    last = venv.reset()
+    for _ in range(3000):  # NOOPs lose a game 21-0 in about 800 steps
+        obs, _, dones, infos = venv.step(np.zeros(1, dtype=np.int64))
+        if dones[0]:
+            break
+        last = obs
+    assert dones[0], "no game over in 3,000 steps"
+    assert infos[0]["TimeLimit.truncated"] is False
+    final = infos[0]["terminal_observation"]
+    assert final.shape == (4, 84, 84) and np.array_equal(final[:3], last[0][1:])
+    assert not obs[0][:3].any() and obs[0][3].any()  # the next game's first observation
+    venv.close()
+
+
+def test_without_a_native_vector_env_the_python_wrappers_run(monkeypatch):
+    import sys
+
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    monkeypatch.setitem(sys.modules, "ale_py.vector_env", None)  # its import now fails
+    with pytest.warns(UserWarning, match="native vector env is not available"):
+        venv = make_atari_vec_env(n_envs=2, seed=0, preprocessing="nature")
+    assert isinstance(venv, DummyVecEnv)
+    assert venv.reset().shape == (2, 4, 84, 84)
+    venv.close()
+
+
+def test_the_book_preprocessing_takes_another_games_crop_and_background():
+    env = make_atari_env("ALE/Breakout-v5", rows=(32, 196), background=(0, 0, 0))
+    assert env.observation_space.shape == (4, 82, 80)
+    obs, _ = env.reset(seed=0)
+    frame = env.unwrapped.ale.getScreenRGB()[32:196:2, ::2]
+    black = (frame == 0).all(axis=2)
+    assert black.any() and (~black).any()
+    assert np.array_equal(obs[-1] == 0, black)  # black is Breakout's background: 0, all else not
+    with pytest.raises(ValueError, match="preprocessing='nature' has neither"):
+        make_atari_env("ALE/Breakout-v5", "nature", rows=(32, 196))
+    with pytest.raises(ValueError, match="preprocessing='nature' has neither"):
+        make_atari_vec_env("ALE/Breakout-v5", n_envs=1, preprocessing="nature", background=(0, 0, 0))
 
 
 def test_native_vec_env_trains_dqn_and_its_episodes_reach_the_log():

@@ -95,9 +95,9 @@ def test_a_users_module_class_is_a_branch():
     assert features(extractor, MIXED).shape == (2, 20 + 64)
 
 
-@pytest.mark.parametrize("cnn", ["nature", "book"])
-def test_the_smallest_image_works(cnn):
-    space = spaces.Dict({"image": spaces.Box(0, 255, (36, 36, 3), np.uint8)})
+@pytest.mark.parametrize(("cnn", "size"), [("nature", 36), ("book", 36), ("small", 20)])
+def test_the_smallest_image_works(cnn, size):
+    space = spaces.Dict({"image": spaces.Box(0, 255, (size, size, 3), np.uint8)})
     assert features(MultiSensorExtractor(space, cnn=cnn), space).shape[0] == 2
 
 
@@ -110,9 +110,11 @@ def test_errors_say_what_was_given_and_what_to_do():
         MultiSensorExtractor(weird)
     assert MultiSensorExtractor(weird, keys=["image"]).features_dim == 256
     tiny = spaces.Dict({"camera": spaces.Box(0, 255, (24, 24, 3), np.uint8)})
-    with pytest.raises(ValueError, match=r"'camera' of 24x24 pixels is too small for cnn='nature'.*cnn='small'"):
+    with pytest.raises(ValueError, match=r"'camera' of 24x24 pixels is too small for cnn='nature'.*'small' takes 20x20"):
         MultiSensorExtractor(tiny)
     assert MultiSensorExtractor(tiny, cnn="small").features_dim == 128
+    with pytest.raises(ValueError, match=r"16x16 pixels is too small for cnn='small'"):
+        MultiSensorExtractor(spaces.Dict({"camera": spaces.Box(0, 255, (16, 16, 3), np.uint8)}), cnn="small")
     with pytest.raises(ValueError, match=r"keys=\['radar'\]"):
         MultiSensorExtractor(MIXED, keys=["radar"])
     with pytest.raises(ValueError, match="fusion='mean'"):
@@ -145,10 +147,11 @@ def test_dqn_learns_the_small_dict_env(channels_first):
 
 
 def test_ppo_and_sac_train_with_it():
-    PPO("MultiInputPolicy", SmallDictEnv(), n_steps=64, batch_size=32, n_epochs=1, seed=0,
-        policy_kwargs={**SMALL, "net_arch": [16]}).learn(128)
-    SAC("MultiInputPolicy", SmallDictEnv(continuous=True), learning_starts=32, buffer_size=500, batch_size=16,
-        seed=0, policy_kwargs={**SMALL, "net_arch": [16]}).learn(96)
+    ppo = PPO("MultiInputPolicy", SmallDictEnv(), n_steps=64, batch_size=32, n_epochs=1, seed=0,
+              policy_kwargs={**SMALL, "net_arch": [16]}).learn(256)
+    sac = SAC("MultiInputPolicy", SmallDictEnv(continuous=True), learning_starts=32, buffer_size=500, batch_size=16,
+              seed=0, policy_kwargs={**SMALL, "net_arch": [16]}).learn(300)
+    assert ppo.num_timesteps == 256 and sac.num_timesteps == 300
 
 
 def test_a2c_td3_and_qrdqn_train_with_it():
@@ -170,10 +173,10 @@ def test_dqn_ppo_sac_on_the_driving_world():
     env = gym.make("sb3_cv_rl/Driving-v0")
     DQN("MultiInputPolicy", env, learning_starts=100, buffer_size=500, batch_size=16, seed=0,
         policy_kwargs=kwargs).learn(300)
-    PPO("MultiInputPolicy", env, n_steps=128, batch_size=64, n_epochs=1, seed=0, policy_kwargs=kwargs).learn(128)
+    PPO("MultiInputPolicy", env, n_steps=128, batch_size=64, n_epochs=1, seed=0, policy_kwargs=kwargs).learn(256)
     continuous = gym.make("sb3_cv_rl/Driving-v0", discrete=False)
     SAC("MultiInputPolicy", continuous, learning_starts=50, buffer_size=500, batch_size=16, seed=0,
-        policy_kwargs=kwargs).learn(150)
+        policy_kwargs=kwargs).learn(300)
 
 
 LOAD_AND_PREDICT = """
@@ -208,4 +211,3 @@ def test_a_saved_model_loads_in_a_fresh_process_with_the_same_actions(tmp_path):
                             capture_output=True, text=True, cwd=REPO_ROOT, timeout=120)
     assert result.returncode == 0, result.stderr
     assert result.stdout.split() == [str(a) for a in expected]
-    assert len(set(expected)) >= 1

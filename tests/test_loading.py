@@ -156,3 +156,32 @@ def test_q_tables_load_through_load_model(tmp_path):
                                   output=str(tmp_path), progress=False))
     learner = sb3_cv_rl.load_model(summary["run_dir"])
     assert isinstance(learner, QLearner) and learner.q_table.shape == (16, 4)
+
+
+PLAIN_SB3_PREDICT = """
+import sys, numpy as np
+from stable_baselines3 import DQN
+model = DQN.load(sys.argv[1], device="cpu")
+assert not any(name.startswith("sb3_cv_rl") for name in sys.modules), "sb3_cv_rl was imported"
+frames = np.random.default_rng(0).integers(0, 256, (8, 4, 80, 80), dtype=np.uint8)
+print(" ".join(str(int(model.predict(frame, deterministic=True)[0])) for frame in frames))
+"""
+
+
+def test_the_shipped_pong_agent_loads_with_plain_sb3():
+    """The issue asks for a Pong zip that ``stable_baselines3.DQN.load`` reads without our package:
+    a fresh process that imports only SB3 predicts what ``load_model`` predicts."""
+    import subprocess
+    import sys
+
+    import numpy as np
+
+    import sb3_cv_rl
+
+    path = REPO_ROOT / "trained" / "sb3_cv_rl-Pong-v0" / "best_model.zip"
+    result = subprocess.run([sys.executable, "-c", PLAIN_SB3_PREDICT, str(path)], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stderr
+    model = sb3_cv_rl.load_model(REPO_ROOT / "trained" / "sb3_cv_rl-Pong-v0", device="cpu")
+    frames = np.random.default_rng(0).integers(0, 256, (8, 4, 80, 80), dtype=np.uint8)
+    assert result.stdout.split() == [str(int(model.predict(frame, deterministic=True)[0])) for frame in frames]

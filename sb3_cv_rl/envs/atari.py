@@ -9,6 +9,7 @@ any ALE game; the crop and background colour default to Pong's.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from typing import Any
 
@@ -65,13 +66,19 @@ class BookPreprocessing(gym.ObservationWrapper):
         return grey
 
 
-def check_preprocessing(preprocessing: str) -> None:
-    """:raises ValueError: a ``preprocessing`` that is not one of :data:`PREPROCESSINGS`."""
+def check_preprocessing(preprocessing: str, rows: tuple[int, int] | None = None,
+                        background: tuple[int, int, int] | None = None) -> None:
+    """:raises ValueError: a ``preprocessing`` that is not one of :data:`PREPROCESSINGS`, or a
+    crop (``rows``) or ``background`` given for ``"nature"``, which has neither."""
     if preprocessing not in PREPROCESSINGS:
         raise ValueError(f"preprocessing must be one of {', '.join(PREPROCESSINGS)}, got {preprocessing!r}")
+    if preprocessing == "nature" and (rows is not None or background is not None):
+        raise ValueError("rows= and background= set the book preprocessing's crop and background colour; "
+                         "preprocessing='nature' has neither")
 
 
 def make_atari_env(env_id: str = "ALE/Pong-v5", preprocessing: str = "book", render_mode: str | None = None,
+                   *, rows: tuple[int, int] | None = None, background: tuple[int, int, int] | None = None,
                    **ale_kwargs: Any) -> gym.Env:
     """One ALE env through ``preprocessing`` and a 4-frame stack, channel first.
 
@@ -82,16 +89,19 @@ def make_atari_env(env_id: str = "ALE/Pong-v5", preprocessing: str = "book", ren
       up to 30 no-op starts, frame skip 4 with max-pooling over the last two frames,
       84×84 grayscale; ``(4, 84, 84)``. After ``reset`` the older frames are zeros.
 
+    :param rows: ``"book"``'s crop (default :data:`PONG_ROWS`); see :class:`BookPreprocessing`.
+    :param background: ``"book"``'s background colour (default :data:`PONG_BACKGROUND`).
     :param ale_kwargs: passed to ``gymnasium.make`` (e.g. ``repeat_action_probability``).
-    :raises ValueError: an unknown ``preprocessing``.
+    :raises ValueError: an unknown ``preprocessing``, or ``rows``/``background`` with ``"nature"``.
     """
-    check_preprocessing(preprocessing)
+    check_preprocessing(preprocessing, rows, background)
     import ale_py
 
     gym.register_envs(ale_py)
     env: gym.Env
     if preprocessing == "book":
-        env = BookPreprocessing(gym.make(env_id, render_mode=render_mode, **ale_kwargs))
+        env = BookPreprocessing(gym.make(env_id, render_mode=render_mode, **ale_kwargs),
+                                rows=rows or PONG_ROWS, background=background or PONG_BACKGROUND)
         padding = "reset"
     else:
         # AtariPreprocessing skips frames itself, so ALE must not
@@ -116,7 +126,7 @@ class PongEnv(gym.Wrapper):
     def native_vec_env(n_envs: int, seed: int, preprocessing: str = "book") -> VecEnv | None:
         """ale-py's C++ vector env for ``preprocessing="nature"`` (what ``train.py --n-envs N``
         runs); None for ``"book"``, whose preprocessing only the Python wrappers do."""
-        return native_atari_vec_env("ALE/Pong-v5", n_envs, seed) if preprocessing == "nature" else None
+        return native_or_none("ALE/Pong-v5", n_envs, seed) if preprocessing == "nature" else None
 
 
 def ale_game(env_id: str) -> str:
@@ -228,32 +238,52 @@ def native_atari_vec_env(env_id: str = "ALE/Pong-v5", n_envs: int = 8, seed: int
     return adapter
 
 
+def native_or_none(env_id: str, n_envs: int, seed: int | None) -> AtariVecEnvAdapter | None:
+    """:func:`native_atari_vec_env`, or None with a warning where this ale-py build has no
+    native vector env (``ale_py.vector_env``), so that callers fall back to the Python wrappers."""
+    try:
+        import ale_py.vector_env  # noqa: F401
+    except ImportError as error:
+        warnings.warn(f"ale-py's native vector env is not available ({error}); running the Python "
+                      "wrappers in SB3's DummyVecEnv instead", stacklevel=3)
+        return None
+    return native_atari_vec_env(env_id, n_envs, seed)
+
+
 def make_atari_vec_env(env_id: str = "ALE/Pong-v5", n_envs: int = 8, seed: int | None = 0,
                        preprocessing: str = "book", native: bool = True,
-                       wrapper: Callable[[gym.Env], gym.Env] | None = None) -> VecEnv:
+                       wrapper: Callable[[gym.Env], gym.Env] | None = None, *,
+                       rows: tuple[int, int] | None = None,
+                       background: tuple[int, int, int] | None = None) -> VecEnv:
     """``n_envs`` copies of an ALE game through ``preprocessing`` and a 4-frame stack, as an SB3
     ``VecEnv``.
 
-    ``"nature"`` runs ale-py's C++ vector env (:func:`native_atari_vec_env`); ``"book"``, or
-    ``native=False``, runs :func:`make_atari_env`'s Python wrappers in SB3's ``DummyVecEnv``,
-    each copy seeded ``seed + rank`` and wrapped by ``wrapper`` when given (e.g. SB3's ``Monitor``).
+    ``"nature"`` runs ale-py's C++ vector env (:func:`native_atari_vec_env`); ``"book"``,
+    ``native=False``, or an ale-py build without the native vector env (with a warning), runs
+    :func:`make_atari_env`'s Python wrappers in SB3's ``DummyVecEnv``, each copy seeded
+    ``seed + rank`` and wrapped by ``wrapper`` when given (e.g. SB3's ``Monitor``).
+    ``rows`` and ``background`` set the book preprocessing's crop and background colour for
+    games other than Pong (:func:`make_atari_env`).
 
-    :raises ValueError: an unknown ``preprocessing``, ``n_envs < 1``, or an id that is not ALE's.
+    :raises ValueError: an unknown ``preprocessing``, ``rows``/``background`` with ``"nature"``,
+        ``n_envs < 1``, or an id that is not ALE's.
     """
-    check_preprocessing(preprocessing)
+    check_preprocessing(preprocessing, rows, background)
     if n_envs < 1:
         raise ValueError(f"n_envs must be >= 1, got {n_envs}")
     if preprocessing == "nature" and native:
         if wrapper is not None:
             raise ValueError("wrapper= wraps the Python envs; the native vector env has none: pass native=False")
-        return native_atari_vec_env(env_id, n_envs, seed)
+        adapter = native_or_none(env_id, n_envs, seed)
+        if adapter is not None:
+            return adapter
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     ale_game(env_id)  # a clear error before any env is built
 
     def factory(rank: int) -> Callable[[], gym.Env]:
         def build() -> gym.Env:
-            env = make_atari_env(env_id, preprocessing)
+            env = make_atari_env(env_id, preprocessing, rows=rows, background=background)
             if wrapper is not None:
                 env = wrapper(env)
             if seed is not None:

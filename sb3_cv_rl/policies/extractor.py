@@ -192,6 +192,6 @@ def _image_branch(key: str, space: spaces.Box, choice: Any, width: int) -> Image
         name = choice if isinstance(choice, str) else choice.__name__
         raise ValueError(
             f"image key {key!r} of {height}x{width_px} pixels is too small for cnn={name!r} "
-            f"({str(error).splitlines()[0]}); use cnn='small' or larger images (at least 36x36 for "
-            "'nature' and 'book')"
+            f"({str(error).splitlines()[0]}); use a CNN that takes it or larger images: 'small' "
+            "takes 20x20 and up, 'nature' and 'book' 36x36 and up"
         ) from None
