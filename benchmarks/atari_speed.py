@@ -6,9 +6,10 @@ Three tables, each figure the median of ``--repeats`` runs taken round-robin:
 2. steps/s (summed over envs) of ``make_atari_vec_env(preprocessing="nature")``, which runs
    ale-py's C++ vector env, beside SB3's ``make_atari_env`` + ``VecFrameStack(4)`` (Python
    wrappers in a ``DummyVecEnv``) at the same env counts: the same pipeline (30 no-op starts,
-   frame skip 4 with max-pooling, 84×84 grayscale, sticky actions 0.25);
+   frame skip 4 with max-pooling, 84×84 grayscale, sticky actions 0.25); and
+   ``make_atari_vec_env(preprocessing="book")`` (the book's wrappers in a ``DummyVecEnv``);
 3. DQN training steps/s (acting, storing and one gradient step every 4 env steps) of our
-   preset (80×80 book frames, Double-DQN targets, the buffer stored once) beside rl-zoo3's
+   preset (80×80 book frames, Double-DQN targets, 100,000 transitions stored once) beside rl-zoo3's
    Atari DQN settings (84×84 AtariWrapper frames, ``VecFrameStack(4)``, plain DQN). Both start
    learning after 1,000 steps here, so that the timing covers learning.
 
@@ -102,6 +103,12 @@ def native(n_envs: int, seed: int):
     return make_atari_vec_env("ALE/Pong-v5", n_envs=n_envs, seed=seed, preprocessing="nature")
 
 
+def book(n_envs: int, seed: int):
+    from sb3_cv_rl.envs.atari import make_atari_vec_env
+
+    return make_atari_vec_env("ALE/Pong-v5", n_envs=n_envs, seed=seed, preprocessing="book")
+
+
 def dqn_training(which: str) -> Callable[[int], float]:
     """Env steps/s of ``learn`` once learning has started, with our preset or rl-zoo3's."""
 
@@ -116,7 +123,7 @@ def dqn_training(which: str) -> Callable[[int], float]:
             env = gym.make("sb3_cv_rl/Pong-v0")
             preset = resolve_preset("dqn", "sb3_cv_rl/Pong-v0", {}, algorithms.learner_keys("dqn"))
             kwargs = algorithms.dqn_kwargs(preset.learner_kwargs, env.observation_space)
-            kwargs.update(learning_starts=1000, buffer_size=10_000)
+            kwargs.update(learning_starts=1000)
             model = (DoubleDQN if preset.double_q else DQN)("CnnPolicy", env, seed=seed, device="cpu", **kwargs)
         else:
             # rl-zoo3's hyperparams/dqn.yml, atari: buffer 10k, lr 1e-4, batch 32, train every
@@ -155,11 +162,12 @@ cases: dict[str, Callable[[int], float]] = {}
 for n_envs in args.envs:
     cases[f"native {n_envs}"] = vec_steps(native, n_envs)
     cases[f"sb3 {n_envs}"] = vec_steps(sb3_atari_vec_env, n_envs)
+    cases[f"book {n_envs}"] = vec_steps(book, n_envs)
 vec = medians(cases)
-table("2. nature pipeline as an SB3 VecEnv, steps/s over all envs", ("envs", "make_atari_vec_env (native)",
-      "SB3 make_atari_env + VecFrameStack", "ratio"),
-      [(str(n), f"{vec[f'native {n}']:,.0f}", f"{vec[f'sb3 {n}']:,.0f}", f"{vec[f'native {n}'] / vec[f'sb3 {n}']:.2f}x")
-       for n in args.envs])
+table("2. make_atari_vec_env as an SB3 VecEnv, steps/s over all envs",
+      ("envs", "nature: native", "nature: SB3 make_atari_env + VecFrameStack", "ratio", "book: Python wrappers"),
+      [(str(n), f"{vec[f'native {n}']:,.0f}", f"{vec[f'sb3 {n}']:,.0f}", f"{vec[f'native {n}'] / vec[f'sb3 {n}']:.2f}x",
+        f"{vec[f'book {n}']:,.0f}") for n in args.envs])
 
 training = medians({"ours": dqn_training("ours"), "zoo": dqn_training("zoo")})
 table("3. DQN learning, env steps/s (one gradient step of batch 32 every 4 steps)",
