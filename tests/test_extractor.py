@@ -110,7 +110,8 @@ def test_errors_say_what_was_given_and_what_to_do():
         MultiSensorExtractor(weird)
     assert MultiSensorExtractor(weird, keys=["image"]).features_dim == 256
     tiny = spaces.Dict({"camera": spaces.Box(0, 255, (24, 24, 3), np.uint8)})
-    with pytest.raises(ValueError, match=r"'camera' of 24x24 pixels is too small for cnn='nature'.*'small' takes 20x20"):
+    too_small = r"'camera' of 24x24 pixels is too small for cnn='nature'.*'small' takes 20x20"
+    with pytest.raises(ValueError, match=too_small):
         MultiSensorExtractor(tiny)
     assert MultiSensorExtractor(tiny, cnn="small").features_dim == 128
     with pytest.raises(ValueError, match=r"16x16 pixels is too small for cnn='small'"):
