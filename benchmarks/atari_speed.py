@@ -97,16 +97,16 @@ def vec_steps(build: Callable[[int, int], object], n_envs: int) -> Callable[[int
     return run
 
 
-def native(n_envs: int, seed: int):
-    from sb3_cv_rl.envs.atari import make_atari_vec_env
+def ours(preprocessing: str) -> Callable[[int, int], object]:
+    """``make_atari_vec_env`` with ``preprocessing``: "nature" runs ale-py's native vector env,
+    "book" the Python wrappers."""
 
-    return make_atari_vec_env("ALE/Pong-v5", n_envs=n_envs, seed=seed, preprocessing="nature")
+    def build(n_envs: int, seed: int):
+        from sb3_cv_rl.envs.atari import make_atari_vec_env
 
+        return make_atari_vec_env("ALE/Pong-v5", n_envs=n_envs, seed=seed, preprocessing=preprocessing)
 
-def book(n_envs: int, seed: int):
-    from sb3_cv_rl.envs.atari import make_atari_vec_env
-
-    return make_atari_vec_env("ALE/Pong-v5", n_envs=n_envs, seed=seed, preprocessing="book")
+    return build
 
 
 def dqn_training(which: str) -> Callable[[int], float]:
@@ -160,9 +160,9 @@ table("1. sb3_cv_rl/Pong-v0, one env, random actions", ("preprocessing", "steps/
 
 cases: dict[str, Callable[[int], float]] = {}
 for n_envs in args.envs:
-    cases[f"native {n_envs}"] = vec_steps(native, n_envs)
+    cases[f"native {n_envs}"] = vec_steps(ours("nature"), n_envs)
     cases[f"sb3 {n_envs}"] = vec_steps(sb3_atari_vec_env, n_envs)
-    cases[f"book {n_envs}"] = vec_steps(book, n_envs)
+    cases[f"book {n_envs}"] = vec_steps(ours("book"), n_envs)
 vec = medians(cases)
 table("2. make_atari_vec_env as an SB3 VecEnv, steps/s over all envs",
       ("envs", "nature: native", "nature: SB3 make_atari_env + VecFrameStack", "ratio", "book: Python wrappers"),

@@ -144,10 +144,10 @@ def test_native_vec_env_matches_the_single_env_pipeline():
     assert isinstance(venv, AtariVecEnvAdapter)
     single = make_atari_env(preprocessing="nature")
     check_for_correct_spaces(venv, single.observation_space, single.action_space)
-    VecCheckNan(venv, raise_exception=True).reset()  # SB3's check of every observation
-    obs = venv.reset()
+    checked = VecCheckNan(venv, raise_exception=True)  # SB3's check of every observation and reward
+    obs = checked.reset()
     assert obs.shape == (3, 4, 84, 84) and obs.dtype == np.uint8
-    obs, rewards, dones, infos = venv.step(np.zeros(3, dtype=np.int64))
+    obs, rewards, dones, infos = checked.step(np.zeros(3, dtype=np.int64))
     assert isinstance(infos, list) and len(infos) == 3 and all(isinstance(info, dict) for info in infos)
     assert rewards.shape == (3,) and dones.shape == (3,) and dones.dtype == bool
     venv.close()

@@ -101,7 +101,8 @@ def make_atari_env(env_id: str = "ALE/Pong-v5", preprocessing: str = "book", ren
     env: gym.Env
     if preprocessing == "book":
         env = BookPreprocessing(gym.make(env_id, render_mode=render_mode, **ale_kwargs),
-                                rows=rows or PONG_ROWS, background=background or PONG_BACKGROUND)
+                                rows=PONG_ROWS if rows is None else rows,
+                                background=PONG_BACKGROUND if background is None else background)
         padding = "reset"
     else:
         # AtariPreprocessing skips frames itself, so ALE must not
