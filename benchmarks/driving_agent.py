@@ -13,6 +13,8 @@ evaluation seeds for
   stacked     multi on the last 3 frames of every key (frame_stack=3: motion, e.g. crossing cars)
   n-step      multi with 3-step returns (n_steps=3 in LeanDictReplayBuffer)
   n-step-10   multi with 10-step returns (n_steps=10)
+  crash-1000  multi with a collision costing 1000 instead of 200 (reward_weights={r_collision: 1000});
+              its mean return is under those weights, its route completion and collisions compare
 
 Every DQN agent is train.py's preset for the env with only the named change, trained through
 ``train()`` (run folders under --output), then evaluated on 20 episodes seeded 10,000 + seed.
@@ -60,6 +62,7 @@ AGENTS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "stacked": ({"frame_stack": 3}, {}),
     "n-step": ({}, {"n_steps": 3}),
     "n-step-10": ({}, {"n_steps": 10}),
+    "crash-1000": ({"reward_weights": {"r_collision": 1000}}, {}),
 }
 NAMES = ["random", "rules", *AGENTS]
 

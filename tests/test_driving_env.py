@@ -14,7 +14,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import sb3_cv_rl  # noqa: F401  (registers the envs)
 from sb3_cv_rl.envs.driving import BOOK_PARAMS, CARLA_ONLY_KEYS, INFO_KEYS, DrivingConfig, DrivingEnv
-from sb3_cv_rl.envs.driving.config import SENSOR_NAMES
+from sb3_cv_rl.envs.driving.config import REWARD_WEIGHTS, SENSOR_NAMES
 
 
 def checked(env: gym.Env, render: bool = False) -> list[str]:
@@ -163,6 +163,32 @@ def test_reward_is_gym_carlas_sum_of_its_terms():
         assert r["r_lat"] == pytest.approx(-abs(steer) * r["lspeed_lon"] ** 2)
         if terminated:
             break
+
+
+def test_reward_weights_change_the_named_terms_only():
+    weights = {"r_collision": 1000, "lspeed_lon": 2.0, "constant": 0.5}
+    default = DrivingEnv(observations=("state",), number_of_vehicles=0)
+    weighted = DrivingEnv(observations=("state",), number_of_vehicles=0, reward_weights=weights)
+    assert weighted.config.reward_weights == {**REWARD_WEIGHTS, **weights}
+    default.reset(seed=0)
+    weighted.reset(seed=0)
+    for action in [8, 8, 6, 7, 2]:
+        _, reward, _, _, info = default.step(action)
+        _, weighted_reward, _, _, weighted_info = weighted.step(action)
+        assert weighted_info["rewards"] == info["rewards"]  # the weights change the reward, not the drive
+        r = info["rewards"]
+        assert weighted_reward == pytest.approx(reward + 800 * r["r_collision"] + r["lspeed_lon"] + 0.6)
+    assert r["lspeed_lon"] > 0.1  # the lspeed_lon weight was tested on a moving car
+
+
+@pytest.mark.parametrize("weights, expected", [
+    ({"r_crash": 1.0}, r"unknown reward_weights term\(s\) r_crash; valid keys: r_collision"),
+    ({"r_out": float("nan")}, r"reward_weights\['r_out'\]=nan: expected a finite number"),
+    ([200.0], r"reward_weights=\[200.0\]: expected a dict"),
+])
+def test_bad_reward_weights_are_rejected(weights, expected):
+    with pytest.raises(ValueError, match=expected):
+        DrivingEnv(observations=("state",), reward_weights=weights)
 
 
 def test_truncated_at_max_time_episode_not_terminated():

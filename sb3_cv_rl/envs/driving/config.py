@@ -30,6 +30,12 @@ CARLA_ONLY_KEYS = frozenset(
     {"port", "ego_vehicle_filter", "pixor", "pixor_size", "max_ego_spawn_times"}
 )
 
+#: gym-carla's reward: the weight of each term of ``info["rewards"]``, and the constant added every step.
+REWARD_WEIGHTS: dict[str, float] = {
+    "r_collision": 200.0, "lspeed_lon": 1.0, "r_fast": 10.0, "r_out": 1.0, "r_steer": 5.0, "r_lat": 0.2,
+    "constant": -0.1,
+}
+
 #: The book's ``params`` dict for gym-carla, verbatim (CARLA-only keys included).
 BOOK_PARAMS: dict[str, Any] = {
     "number_of_vehicles": 10,
@@ -114,6 +120,7 @@ class DrivingConfig:
     lidar_scan_beams: int = 240  # beams of the lidar_scan vector (MetaDrive's default)
     lidar_scan_range: float = 50.0  # [m] range of the lidar_scan beams
     lidar_backend: str = "numpy"  # numpy (vectorised intersection) or pymunk (segment_query_first)
+    reward_weights: dict[str, float] = None  # type: ignore[assignment]  # reward term weights by name (see Reward)
 
     def __post_init__(self) -> None:
         self.discrete_acc = tuple(float(v) for v in _sequence(self, "discrete_acc"))
@@ -122,6 +129,7 @@ class DrivingConfig:
         self.continuous_steer_range = _range(self, "continuous_steer_range")
         self.observations = tuple(_sequence(self, "observations"))
         self.town = TOWN_ALIASES.get(self.town, self.town)
+        self.reward_weights = _reward_weights(self)
         self._resolve_resolution()
         self._validate()
 
@@ -262,6 +270,17 @@ def _sequence(config: DrivingConfig, name: str) -> tuple:
     return items
 
 
+def _reward_weights(config: DrivingConfig) -> dict[str, float]:
+    given = config.reward_weights if config.reward_weights is not None else {}
+    if not isinstance(given, Mapping):
+        raise ValueError(f"bad driving setting reward_weights={given!r}: expected a dict of term: weight")
+    reject_unknown_keys(given, REWARD_WEIGHTS, "reward_weights term")
+    for term, weight in given.items():
+        if not _number(weight):
+            raise ValueError(f"bad driving setting reward_weights[{term!r}]={weight!r}: expected a finite number")
+    return {term: float(given.get(term, default)) for term, default in REWARD_WEIGHTS.items()}
+
+
 def _range(config: DrivingConfig, name: str) -> tuple[float, float]:
     items = _sequence(config, name)
     if len(items) != 2:
@@ -274,6 +293,7 @@ __all__ = [
     "BOOK_SETTINGS",
     "CARLA_ONLY_KEYS",
     "DrivingConfig",
+    "REWARD_WEIGHTS",
     "SENSOR_NAMES",
     "TASK_MODES",
     "TOWNS",

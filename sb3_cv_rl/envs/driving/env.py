@@ -78,6 +78,8 @@ class DrivingEnv(gym.Env):
     the lane [m/s], ``r_fast`` -1 above ``desired_speed``, ``r_out`` -1 when
     ``|lateral_distance| > out_lane_thres``, ``r_steer = -steer^2`` and
     ``r_lat = -|steer| * lspeed_lon^2``. ``info["rewards"]`` holds these terms.
+    ``reward_weights`` changes the weights by term name, e.g. ``{"r_collision": 1000}``
+    (``constant`` is the -0.1); the default is gym-carla's.
 
     ## Episode End
     Terminated: a collision with a car, walker, kerb or building; ``|lateral_distance|`` beyond
@@ -208,8 +210,8 @@ class DrivingEnv(gym.Env):
             "r_steer": -steer**2,
             "r_lat": -abs(steer) * lspeed_lon**2,
         }
-        reward = (200 * rewards["r_collision"] + rewards["lspeed_lon"] + 10 * rewards["r_fast"]
-                  + rewards["r_out"] + 5 * rewards["r_steer"] + 0.2 * rewards["r_lat"] - 0.1)
+        weights = c.reward_weights
+        reward = sum(weights[term] * value for term, value in rewards.items()) + weights["constant"]
         return float(reward), rewards
 
     def _is_success(self) -> bool:
