@@ -9,8 +9,9 @@ Three tables, each figure the median of ``--repeats`` runs taken round-robin:
    frame skip 4 with max-pooling, 84×84 grayscale, sticky actions 0.25); and
    ``make_atari_vec_env(preprocessing="book")`` (the book's wrappers in a ``DummyVecEnv``);
 3. DQN training steps/s (acting, storing and one gradient step every 4 env steps) of our
-   preset (80×80 book frames, Double-DQN targets, 100,000 transitions stored once) beside rl-zoo3's
-   Atari DQN settings (84×84 AtariWrapper frames, ``VecFrameStack(4)``, plain DQN). Both start
+   preset (80×80 book frames, Double-DQN targets, 3-step returns, 100,000 transitions), the same
+   with 1-step targets and each frame stored once (``optimize_memory_usage``), and rl-zoo3's
+   Atari DQN settings (84×84 AtariWrapper frames, ``VecFrameStack(4)``, plain DQN). All start
    learning after 1,000 steps here, so that the timing covers learning.
 
     python benchmarks/atari_speed.py             # about 4 minutes on one core
@@ -119,9 +120,10 @@ def dqn_training(which: str) -> Callable[[int], float]:
         from sb3_cv_rl.training import algorithms
         from sb3_cv_rl.training.presets import resolve_preset
 
-        if which == "ours":
+        if which in ("ours", "ours 1-step"):
             env = gym.make("sb3_cv_rl/Pong-v0")
-            preset = resolve_preset("dqn", "sb3_cv_rl/Pong-v0", {}, algorithms.learner_keys("dqn"))
+            overrides = {"n_steps": 1, "optimize_memory_usage": True} if which == "ours 1-step" else {}
+            preset = resolve_preset("dqn", "sb3_cv_rl/Pong-v0", overrides, algorithms.learner_keys("dqn"))
             kwargs = algorithms.dqn_kwargs(preset.learner_kwargs, env.observation_space)
             kwargs.update(learning_starts=1000)
             model = (DoubleDQN if preset.double_q else DQN)("CnnPolicy", env, seed=seed, device="cpu", **kwargs)
@@ -169,9 +171,12 @@ table("2. make_atari_vec_env as an SB3 VecEnv, steps/s over all envs",
       [(str(n), f"{vec[f'native {n}']:,.0f}", f"{vec[f'sb3 {n}']:,.0f}", f"{vec[f'native {n}'] / vec[f'sb3 {n}']:.2f}x",
         f"{vec[f'book {n}']:,.0f}") for n in args.envs])
 
-training = medians({"ours": dqn_training("ours"), "zoo": dqn_training("zoo")})
+training = medians({"ours": dqn_training("ours"), "ours 1-step": dqn_training("ours 1-step"),
+                    "zoo": dqn_training("zoo")})
 table("3. DQN learning, env steps/s (one gradient step of batch 32 every 4 steps)",
       ("settings", "steps/s", "ratio to rl-zoo3"),
-      [("our Pong-v0 preset (80x80, Double DQN)", f"{training['ours']:.1f}",
+      [("our Pong-v0 preset (80x80, Double DQN, 3-step)", f"{training['ours']:.1f}",
         f"{training['ours'] / training['zoo']:.2f}x"),
+       ("the same with 1-step targets, frames stored once", f"{training['ours 1-step']:.1f}",
+        f"{training['ours 1-step'] / training['zoo']:.2f}x"),
        ("rl-zoo3 Atari DQN (84x84 AtariWrapper)", f"{training['zoo']:.1f}", "1.00x")])

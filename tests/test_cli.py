@@ -208,8 +208,8 @@ def test_train_pong_then_evaluate_and_record(run_cli, tmp_path):
                      "--eval-episodes", "1", "--hyperparams", "learning_starts=100", "buffer_size=1000",
                      "eval_every=0", script="train.py")
     assert result.returncode == 0, result.stderr
-    # uint8 frames stored once: 1,000 x 4 x 80 x 80 bytes
-    assert "replay buffer: ReplayBuffer, 1,000 transitions, 0.03 GB" in result.stderr
+    # the preset's 3-step returns: uint8 frames stored as obs and next_obs, 1,000 x 2 x 4 x 80 x 80 bytes
+    assert "replay buffer: NStepReplayBuffer with 3-step returns, 1,000 transitions, 0.05 GB" in result.stderr
     run_dir = only_run_dir(tmp_path / "out")
     config = yaml.safe_load((run_dir / "config.yaml").read_text())
     assert config["policy"] == "CnnPolicy" and config["hyperparams"]["target_update_interval"] == 1000
@@ -240,7 +240,7 @@ def test_train_pong_on_the_native_vector_env(run_cli, tmp_path):
 
 def test_the_shipped_pong_agent_wins_a_game(run_cli):
     figures, _ = evaluate_shipped(run_cli, "sb3_cv_rl-Pong-v0")
-    # the run's first evaluation game: won 21-8 (random play loses 0-21 or 1-21)
+    # the run's first evaluation game: won 21-3 (random play loses 0-21 or 1-21)
     assert figures["mean_return"] > 0
     for name in ("best_model.zip", "model.zip"):
         assert (REPO_ROOT / "trained" / "sb3_cv_rl-Pong-v0" / name).stat().st_size < 20e6

@@ -2,7 +2,7 @@ env_id: sb3_cv_rl/Pong-v0
 algo: dqn
 timesteps: null
 seed: 0
-output: /work/pongrun1m
+output: /work/pongn3
 hyperparams:
   learning_rate: 0.0001
   buffer_size: 100000
@@ -14,12 +14,15 @@ hyperparams:
   target_update_interval: 1000
   exploration_fraction: 0.1
   exploration_final_eps: 0.01
-  optimize_memory_usage: true
+  optimize_memory_usage: false
   replay_buffer_kwargs:
     handle_timeout_termination: false
+    n_steps: 3
+    gamma: 0.99
   policy_kwargs:
     optimizer_kwargs:
       fused: true
+  n_steps: 3
 env_kwargs: {}
 eval_episodes: 20
 n_envs: 1
@@ -36,6 +39,9 @@ double_q: true
 eval_every: 50000
 eval_every_episodes: 5
 torch_threads: 2
-hyperparams_overrides: {}
+hyperparams_overrides:
+  n_steps: 3
+  optimize_memory_usage: false
 sb3_cv_rl_version: 0.1.0
-command: train.py --env sb3_cv_rl/Pong-v0 --output /work/pongrun1m --no-progress
+command: train.py --env sb3_cv_rl/Pong-v0 --hyperparams n_steps=3 optimize_memory_usage=false
+  --output /work/pongn3 --no-progress

@@ -125,10 +125,12 @@ sb3_cv_rl/DrivingBook-v0:
 # Pong from the book's 80x80 frames, 4 stacked (sb3_cv_rl/Pong-v0). rl-zoo3's Atari settings
 # (train every 4, Huber loss, target network every 1,000 steps: the book's "fixed targets",
 # epsilon falling linearly to 0.01) with a sample budget cut for a CPU: learning starts at
-# 10,000 steps instead of 100,000, epsilon reaches 0.01 after 100,000 of 1,000,000 steps, and the buffer
-# holds 100,000 transitions stored once (optimize_memory_usage: 25.6 KB each, 2.6 GB).
-# SB3 cannot bootstrap after time-limit ends with optimize_memory_usage; a Pong game ends
-# at 21 points long before ALE's 108,000-frame limit.
+# 10,000 steps instead of 100,000, epsilon reaches 0.01 after 100,000 of 1,000,000 steps, and
+# 3-step returns (SB3's NStepReplayBuffer): the same steps/s as 1-step targets, and +18 over 20
+# games at 1,000,000 steps where 1-step targets reached +16.6 (docs/training.md#pong). The n-step
+# buffer cannot store each frame once (optimize_memory_usage), so its 100,000 transitions take
+# 51.2 KB each, 5.12 GB. A Pong game ends at 21 points long before ALE's 108,000-frame limit,
+# so time-limit ends need no bootstrapping (handle_timeout_termination: false).
 sb3_cv_rl/Pong-v0:
   n_timesteps: 1000000
   eval_episodes: 20
@@ -147,7 +149,8 @@ sb3_cv_rl/Pong-v0:
   target_update_interval: 1000
   exploration_fraction: 0.1
   exploration_final_eps: 0.01
-  optimize_memory_usage: true
+  n_steps: 3
+  optimize_memory_usage: false
   replay_buffer_kwargs:
     handle_timeout_termination: false
   # torch's fused Adam: one kernel for all parameters instead of a few per tensor, a shorter
