@@ -14,7 +14,7 @@ Three tables, each figure the median of ``--repeats`` runs taken round-robin:
    Atari DQN settings (84×84 AtariWrapper frames, ``VecFrameStack(4)``, plain DQN). All start
    learning after 1,000 steps here, so that the timing covers learning.
 
-    python benchmarks/atari_speed.py             # about 4 minutes on one core
+    python benchmarks/atari_speed.py             # 4 to 8 minutes, by the day
     python benchmarks/atari_speed.py --quick     # a rough look
     python benchmarks/atari_speed.py --cpu -1    # all cores (the native env uses them)
 """
