@@ -126,7 +126,7 @@ sb3_cv_rl/DrivingBook-v0:
 # (train every 4, Huber loss, target network every 1,000 steps: the book's "fixed targets",
 # epsilon falling linearly to 0.01) with a sample budget cut for a CPU: learning starts at
 # 10,000 steps instead of 100,000, epsilon reaches 0.01 after 100,000 of 1,000,000 steps, and
-# 3-step returns (SB3's NStepReplayBuffer): the same steps/s as 1-step targets, and +18 over 20
+# 3-step returns (SB3's NStepReplayBuffer): 0.93x the steps/s of 1-step targets, and +18 over 20
 # games at 1,000,000 steps where 1-step targets reached +16.6 (docs/training.md#pong). The n-step
 # buffer cannot store each frame once (optimize_memory_usage), so its 100,000 transitions take
 # 51.2 KB each, 5.12 GB. A Pong game ends at 21 points long before ALE's 108,000-frame limit,
