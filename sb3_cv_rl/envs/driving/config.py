@@ -272,8 +272,7 @@ def _sequence(config: DrivingConfig, name: str) -> tuple:
 
 def _reward_weights(config: DrivingConfig) -> dict[str, float]:
     given = config.reward_weights if config.reward_weights is not None else {}
-    if not isinstance(given, Mapping):
-        raise ValueError(f"bad driving setting reward_weights={given!r}: expected a dict of term: weight")
+    _check(config, "reward_weights", isinstance(given, Mapping), "a dict of term: weight")
     reject_unknown_keys(given, REWARD_WEIGHTS, "reward_weights term")
     for term, weight in given.items():
         if not _number(weight):
