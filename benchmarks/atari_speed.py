@@ -6,7 +6,8 @@ Three tables, each figure the median of ``--repeats`` runs taken round-robin:
 2. steps/s (summed over envs) of ``make_atari_vec_env(preprocessing="nature")``, which runs
    ale-py's C++ vector env, beside SB3's ``make_atari_env`` + ``VecFrameStack(4)`` (Python
    wrappers in a ``DummyVecEnv``) at the same env counts: the same pipeline (30 no-op starts,
-   frame skip 4 with max-pooling, 84×84 grayscale, sticky actions 0.25); and
+   frame skip 4 with max-pooling, 84×84 grayscale, sticky actions 0.25); ale-py's vector env
+   stepped alone, without the SB3 adapter (the native path's ceiling); and
    ``make_atari_vec_env(preprocessing="book")`` (the book's wrappers in a ``DummyVecEnv``);
 3. DQN training steps/s (acting, storing and one gradient step every 4 env steps) of our
    preset (80×80 book frames, Double-DQN targets, 3-step returns, 100,000 transitions), the same
@@ -110,6 +111,14 @@ def ours(preprocessing: str) -> Callable[[int, int], object]:
     return build
 
 
+def ale_alone(n_envs: int, seed: int):
+    """ale-py's ``AtariVectorEnv`` with the native path's settings, stepped without the SB3
+    adapter: the native path's ceiling."""
+    from sb3_cv_rl.envs.atari import native_atari_vec_env
+
+    return native_atari_vec_env("ALE/Pong-v5", n_envs=n_envs, seed=seed).vector_env
+
+
 def dqn_training(which: str) -> Callable[[int], float]:
     """Env steps/s of ``learn`` once learning has started, with our preset or rl-zoo3's."""
 
@@ -163,13 +172,16 @@ table("1. sb3_cv_rl/Pong-v0, one env, random actions", ("preprocessing", "steps/
 cases: dict[str, Callable[[int], float]] = {}
 for n_envs in args.envs:
     cases[f"native {n_envs}"] = vec_steps(ours("nature"), n_envs)
+    cases[f"ale {n_envs}"] = vec_steps(ale_alone, n_envs)
     cases[f"sb3 {n_envs}"] = vec_steps(sb3_atari_vec_env, n_envs)
     cases[f"book {n_envs}"] = vec_steps(ours("book"), n_envs)
 vec = medians(cases)
 table("2. make_atari_vec_env as an SB3 VecEnv, steps/s over all envs",
-      ("envs", "nature: native", "nature: SB3 make_atari_env + VecFrameStack", "ratio", "book: Python wrappers"),
+      ("envs", "nature: native", "nature: SB3 make_atari_env + VecFrameStack", "ratio",
+       "ale-py's vector env alone (ratio to SB3's)", "book: Python wrappers"),
       [(str(n), f"{vec[f'native {n}']:,.0f}", f"{vec[f'sb3 {n}']:,.0f}", f"{vec[f'native {n}'] / vec[f'sb3 {n}']:.2f}x",
-        f"{vec[f'book {n}']:,.0f}") for n in args.envs])
+        f"{vec[f'ale {n}']:,.0f} ({vec[f'ale {n}'] / vec[f'sb3 {n}']:.2f}x)", f"{vec[f'book {n}']:,.0f}")
+       for n in args.envs])
 
 training = medians({"ours": dqn_training("ours"), "ours 1-step": dqn_training("ours 1-step"),
                     "zoo": dqn_training("zoo")})

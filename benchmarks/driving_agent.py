@@ -6,6 +6,8 @@ evaluation seeds for
               agent one could deploy: the upper reference): steers on the lane error, holds
               7.5 m/s, 5 m/s within 25 m of an intersection, and brakes for the car ahead
               and for an intersection that a car holds or crosses
+  cruise      the rules driver without its intersection rules: it keeps its lane at 7.5 m/s and
+              brakes only for the car ahead in its lane (what the learned agents are seen doing)
   state       DQN on the state vector alone (observations=[state], MultiSensorExtractor's MLP)
   combined    DQN with SB3's stock CombinedExtractor (NatureCNN per image, state flattened)
   multi       DQN with MultiSensorExtractor, concat (train.py's preset)
@@ -15,6 +17,9 @@ evaluation seeds for
   n-step-10   multi with 10-step returns (n_steps=10)
   crash-1000  multi with a collision costing 1000 instead of 200 (reward_weights={r_collision: 1000});
               its mean return is under those weights, its route completion and collisions compare
+  lidar-40m   multi with LIDAR images of a 48 m square, 40 m of it ahead (obs_range=48, d_behind=8:
+              0.75 m a pixel), where the default shows 20 m: far enough to stop, braking at 1 m/s²,
+              for a car in an intersection before reaching it
 
 Every DQN agent is train.py's preset for the env with only the named change, trained through
 ``train()`` (run folders under --output), then evaluated on 20 episodes seeded 10,000 + seed.
@@ -63,8 +68,9 @@ AGENTS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "n-step": ({}, {"n_steps": 3}),
     "n-step-10": ({}, {"n_steps": 10}),
     "crash-1000": ({"reward_weights": {"r_collision": 1000}}, {}),
+    "lidar-40m": ({"obs_range": 48.0, "d_behind": 8.0}, {}),
 }
-NAMES = ["random", "rules", *AGENTS]
+NAMES = ["random", "rules", "cruise", *AGENTS]
 
 CRUISE_SPEED, APPROACH_SPEED, APPROACH_DISTANCE = 7.5, 5.0, 25.0  # [m/s], [m/s], [m]
 
@@ -72,11 +78,16 @@ CRUISE_SPEED, APPROACH_SPEED, APPROACH_DISTANCE = 7.5, 5.0, 25.0  # [m/s], [m/s]
 class RulesDriver:
     """``predict`` of a driver that reads the driving world's own state: lane error and speed
     from the ``state`` vector, and from the simulator the next intersection (connector lane) on
-    the route and whether a traffic car holds or drives a conflicting one."""
+    the route and whether a traffic car holds or drives a conflicting one.
 
-    def __init__(self, env: gym.Env) -> None:
+    :param intersections: False: ignore intersections (no slowing, no waiting), the ``cruise``
+        driver.
+    """
+
+    def __init__(self, env: gym.Env, intersections: bool = True) -> None:
         self.world = env.unwrapped
         self.n_steer = len(self.world.config.discrete_steer)
+        self.intersections = intersections
 
     def _intersection_ahead(self, speed: float) -> tuple[float | None, bool]:
         """Distance to the next connector lane of the route within 3 lanes, and whether it is
@@ -102,7 +113,7 @@ class RulesDriver:
         lateral, minus_delta_yaw, speed, vehicle_front = (float(v) for v in obs["state"])
         steer_command = 1.5 * minus_delta_yaw - 0.5 * lateral  # positive steers right
         steer = 2 if steer_command > 0.1 else (0 if steer_command < -0.1 else 1)  # of (-0.3, 0, 0.3)
-        distance, busy = self._intersection_ahead(speed)
+        distance, busy = self._intersection_ahead(speed) if self.intersections else (None, False)
         target = APPROACH_SPEED if distance is not None and distance < APPROACH_DISTANCE else CRUISE_SPEED
         if vehicle_front > 0.5 or busy or speed > target + 0.1:
             accelerate = 0  # of (-1, 0, 1) m/s^2
@@ -113,10 +124,10 @@ class RulesDriver:
 
 def run_agent(name: str, seed: int, steps: int, output: Path) -> dict[str, Any]:
     """Train (unless random) and evaluate one agent; its summary, plus its run folder."""
-    if name in ("random", "rules"):
+    if name in ("random", "rules", "cruise"):
         env = gym.make(ENV_ID)
         env.action_space.seed(seed)
-        agent = RandomAgent(env.action_space) if name == "random" else RulesDriver(env)
+        agent = RandomAgent(env.action_space) if name == "random" else RulesDriver(env, intersections=name == "rules")
         result = evaluate(agent, env, EVAL_EPISODES, seed=seed + EVAL_SEED_OFFSET)
         return {**result.summary(), "wall_time_s": None, "total_timesteps": 0, "run_dir": None}
     env_kwargs, hyperparams = AGENTS[name]

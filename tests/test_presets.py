@@ -8,12 +8,12 @@ import pytest
 
 from sb3_cv_rl.errors import UsageError
 from sb3_cv_rl.training.algorithms import ALGOS, learner_keys, learning_rate_schedule, policy_for
-from sb3_cv_rl.training.presets import RUN_KEYS, parse_assignments, preset_table, resolve_preset
+from sb3_cv_rl.training.presets import ENV_KWARGS_KEY, RUN_KEYS, parse_assignments, preset_table, resolve_preset
 
 
 @pytest.mark.parametrize("algo", ALGOS)
 def test_every_preset_key_is_a_learner_or_run_key(algo):
-    valid = set(learner_keys(algo)) | set(RUN_KEYS)
+    valid = set(learner_keys(algo)) | set(RUN_KEYS) | {ENV_KWARGS_KEY}
     table = preset_table(algo)
     assert "default" in table
     for env_id, entry in table.items():
@@ -30,6 +30,23 @@ def test_env_entry_is_merged_over_default():
     assert preset.learner_kwargs["exploration_initial_eps"] == 1.0  # from default
     fallback = resolve_preset("qlearning", "Taxi-v4", {}, learner_keys("qlearning"))
     assert fallback.n_timesteps == preset_table("qlearning")["default"]["n_timesteps"]
+
+
+def test_env_kwargs_of_an_entry_are_the_envs_not_the_learners(monkeypatch):
+    from sb3_cv_rl.training import presets
+
+    table = preset_table("qlearning")
+    entry = {"env_kwargs": {"is_slippery": False}, "gamma": 0.5}
+    monkeypatch.setattr(presets, "preset_table", lambda algo: {**table, "FrozenLake-v1": entry})
+    preset = resolve_preset("qlearning", "FrozenLake-v1", {}, learner_keys("qlearning"))
+    assert preset.env_kwargs == {"is_slippery": False}
+    assert "env_kwargs" not in preset.learner_kwargs and preset.learner_kwargs["gamma"] == 0.5
+    assert resolve_preset("qlearning", "Taxi-v4", {}, learner_keys("qlearning")).env_kwargs == {}
+    with pytest.raises(UsageError, match="--hyperparams key"):  # --env-kwargs sets them, not --hyperparams
+        resolve_preset("qlearning", "FrozenLake-v1", {"env_kwargs": {}}, learner_keys("qlearning"))
+    monkeypatch.setattr(presets, "preset_table", lambda algo: {**table, "FrozenLake-v1": {"env_kwargs": [1]}})
+    with pytest.raises(UsageError, match="env_kwargs must be a mapping"):
+        resolve_preset("qlearning", "FrozenLake-v1", {}, learner_keys("qlearning"))
 
 
 def test_parse_assignments_uses_yaml_types():

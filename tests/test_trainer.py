@@ -132,3 +132,22 @@ def test_torch_threads_for_cnns_use_every_core_up_to_omp_num_threads(monkeypatch
     assert torch_threads(None, "MultiInputPolicy") == cores
     monkeypatch.setenv("OMP_NUM_THREADS", "many")
     assert torch_threads(None, "CnnPolicy") == cores
+
+
+def test_a_presets_env_kwargs_are_used_under_the_users(tmp_path, monkeypatch):
+    import yaml
+
+    from sb3_cv_rl.training import presets
+
+    table = presets.preset_table("qlearning")
+    entry = {**table.get("FrozenLake-v1", {}), "env_kwargs": {"desc": ["SF", "HG"], "is_slippery": False}}
+    monkeypatch.setattr(presets, "preset_table", lambda algo: {**table, "FrozenLake-v1": entry})
+    summary = train(TrainSettings(env_id="FrozenLake-v1", timesteps=500, eval_episodes=2, output=str(tmp_path),
+                                  env_kwargs={"is_slippery": True}, progress=False))
+    run_dir = next((tmp_path / "FrozenLake-v1").iterdir())
+    config = yaml.safe_load((run_dir / "config.yaml").read_text())
+    assert config["env_kwargs"] == {"desc": ["SF", "HG"], "is_slippery": True}  # the user's value wins
+    import numpy as np
+
+    assert np.load(run_dir / "qtable.npz")["q_table"].shape[0] == 4  # the preset's 2x2 map was played
+    assert summary["eval_episodes"] == 2

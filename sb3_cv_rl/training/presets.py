@@ -15,6 +15,10 @@ from sb3_cv_rl.keys import reject_unknown_keys
 RUN_KEYS = ("n_timesteps", "eval_episodes", "policy", "reward_scale", "double_q", "eval_every",
             "eval_every_episodes", "checkpoint_every")
 
+#: The key of a preset entry that holds env constructor arguments (e.g. the driving world's
+#: sensor ranges); ``--env-kwargs`` overrides them key by key. Not a ``--hyperparams`` key.
+ENV_KWARGS_KEY = "env_kwargs"
+
 
 @dataclass
 class Preset:
@@ -31,6 +35,7 @@ class Preset:
     eval_every_episodes: int = 10
     learner_kwargs: dict[str, Any] = field(default_factory=dict)
     checkpoint_every: int = 0
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
 
 
 def preset_table(algo: str) -> dict[str, dict[str, Any]]:
@@ -78,6 +83,9 @@ def resolve_preset(
 ) -> Preset:
     """The preset of ``env_id`` (over ``default``) with ``--hyperparams`` overrides applied.
 
+    An entry's ``env_kwargs`` (a mapping) become the preset's :attr:`Preset.env_kwargs`, the
+    env's arguments that ``--env-kwargs`` overrides; the ``default`` entry has none.
+
     :param valid_learner_keys: the learner constructor's arguments a user may set.
     :raises UsageError: an override names a key that is neither a run key nor a learner one.
     """
@@ -87,6 +95,9 @@ def resolve_preset(
     reject_unknown_keys(overrides, valid, "--hyperparams key", f" for {algo}", error=UsageError)
     settings = {**table["default"], **table.get(env_id, {}), **overrides}
     settings = {key: _yaml_float(value) for key, value in settings.items()}
+    env_kwargs = settings.pop(ENV_KWARGS_KEY, {})
+    if not isinstance(env_kwargs, dict):
+        raise UsageError(f"the {algo} preset of {env_id}: {ENV_KWARGS_KEY} must be a mapping, got {env_kwargs!r}")
     n_timesteps = settings.pop("n_timesteps")
     eval_episodes = settings.pop("eval_episodes")
     policy = settings.pop("policy", None)
@@ -104,4 +115,5 @@ def resolve_preset(
         if not isinstance(value, int) or isinstance(value, bool) or value < 0:
             raise UsageError(f"{key} must be an integer >= 0, got {value!r}")
     return Preset(algo, env_id, int(n_timesteps), int(eval_episodes), policy, float(reward_scale), double_q,
-                  eval_every, max(1, eval_every_episodes), settings, checkpoint_every=checkpoint_every)
+                  eval_every, max(1, eval_every_episodes), settings, checkpoint_every=checkpoint_every,
+                  env_kwargs=env_kwargs)

@@ -9,7 +9,7 @@ import os
 import shutil
 import sys
 import time
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -197,7 +197,11 @@ def recorded_preset(config: dict[str, Any]) -> Preset:
 
 def plan_run(settings: TrainSettings, recorded: dict[str, Any] | None = None) -> RunPlan:
     """Choose the learner and resolve its preset (``recorded``: a resumed run's config.yaml,
-    whose settings are used as they are); check that the replay buffer fits."""
+    whose settings are used as they are); check that the replay buffer fits.
+
+    The plan's settings hold the env's arguments the run uses: the preset's ``env_kwargs``
+    with the user's ``--env-kwargs`` over them (the learner is chosen on the env as the user
+    gave it)."""
     check_settings(settings)
     probe = make_env(settings.env_id, settings.env_kwargs)
     try:
@@ -208,6 +212,10 @@ def plan_run(settings: TrainSettings, recorded: dict[str, Any] | None = None) ->
             preset = recorded_preset(recorded)
         else:
             preset = resolve_preset(algo, settings.env_id, settings.hyperparams, algorithms.learner_keys(algo))
+        if preset.env_kwargs:
+            settings = replace(settings, env_kwargs={**preset.env_kwargs, **settings.env_kwargs})
+            probe.close()
+            probe = make_env(settings.env_id, settings.env_kwargs)
         if algo == "dqn":
             algorithms.check_dqn_values(preset.learner_kwargs)
             check_replay_memory(preset.learner_kwargs, probe)
@@ -340,6 +348,7 @@ def train(settings: TrainSettings, resume_dir: str | Path | None = None) -> dict
     cv2.setNumThreads(1)
     # 1. Check everything the user gave before anything is written.
     plan = plan_run(settings, checkpoint["config"] if checkpoint is not None else None)
+    settings = plan.settings
     import torch
 
     torch.set_num_threads(plan.threads)
