@@ -75,6 +75,24 @@ NAMES = ["random", "rules", "cruise", *AGENTS]
 CRUISE_SPEED, APPROACH_SPEED, APPROACH_DISTANCE = 7.5, 5.0, 25.0  # [m/s], [m/s], [m]
 
 
+def next_intersection(world: Any) -> tuple[float | None, bool]:
+    """The route's next connector lane (an intersection's lane) within 3 lanes of the ego:
+    its distance along the route (<= 0 while the ego is on it; None if there is none) and
+    whether a traffic car holds (has reserved) or drives a connector that conflicts with it."""
+    simulation, route, progress = world._simulation, world._route, world._progress
+    network, traffic = simulation.network, simulation.traffic
+    position = route.position_at(progress)
+    for index in range(position, min(position + 3, len(route.lanes))):
+        lane = route.lanes[index]
+        if not network.is_connector[lane]:
+            continue
+        conflicts = network.conflicts[lane] | {lane}
+        busy = any(held in conflicts or (network.is_connector[car_lane] and car_lane in conflicts)
+                   for held, car_lane in zip(traffic.reserved.tolist(), traffic.lane.tolist(), strict=True))
+        return route.lane_offsets[index] - progress, busy
+    return None, False
+
+
 class RulesDriver:
     """``predict`` of a driver that reads the driving world's own state: lane error and speed
     from the ``state`` vector, and from the simulator the next intersection (connector lane) on
@@ -90,24 +108,12 @@ class RulesDriver:
         self.intersections = intersections
 
     def _intersection_ahead(self, speed: float) -> tuple[float | None, bool]:
-        """Distance to the next connector lane of the route within 3 lanes, and whether it is
-        busy close enough to matter (braking at 1 m/s^2 from ``speed``)."""
-        world = self.world
-        simulation, route, progress = world._simulation, world._route, world._progress
-        network, traffic = simulation.network, simulation.traffic
-        position = route.position_at(progress)
-        for index in range(position, min(position + 3, len(route.lanes))):
-            lane = route.lanes[index]
-            if not network.is_connector[lane]:
-                continue
-            distance = route.lane_offsets[index] - progress
-            if distance <= 0:
-                return None, False
-            conflicts = network.conflicts[lane] | {lane}
-            busy = any(held in conflicts or (network.is_connector[car_lane] and car_lane in conflicts)
-                       for held, car_lane in zip(traffic.reserved.tolist(), traffic.lane.tolist(), strict=True))
-            return distance, busy and distance < speed * speed / 2 + 3
-        return None, False
+        """Distance to the next intersection ahead, and whether it is busy close enough to
+        matter (braking at 1 m/s^2 from ``speed``); (None, False) inside one or with none near."""
+        distance, busy = next_intersection(self.world)
+        if distance is None or distance <= 0:
+            return None, False
+        return distance, busy and distance < speed * speed / 2 + 3
 
     def predict(self, obs: dict[str, np.ndarray], deterministic: bool = True) -> tuple[int, None]:
         lateral, minus_delta_yaw, speed, vehicle_front = (float(v) for v in obs["state"])
