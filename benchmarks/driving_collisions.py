@@ -47,14 +47,14 @@ class IntersectionLog(gym.Wrapper):
         return result
 
 
-def collision_row(trace: list[tuple[float, float | None, bool]]) -> dict[str, Any]:
-    """What the last steps of an episode that ended hitting a car say about the hit."""
+def collision_row(trace: list[tuple[float, float | None, bool]], dt: float) -> dict[str, Any]:
+    """What the last steps (``dt`` seconds each) of an episode that ended hitting a car say about the hit."""
     speed, distance, busy = trace[-1]
     held = 0
     while held < len(trace) and trace[-1 - held][2]:
         held += 1
     row: dict[str, Any] = {"speed": speed, "inside": distance is not None and distance <= 0,
-                           "held_s": held / 10 if busy else 0.0}
+                           "held_s": held * dt if busy else 0.0}
     if held:
         speed_then, distance_then, _ = trace[-held]
         row.update(distance_then=distance_then, speed_then=speed_then, stop_m=speed_then ** 2 / (2 * BRAKING))
@@ -84,7 +84,8 @@ def main() -> None:
         env = IntersectionLog(gym.make(ENV_ID, **(read_run_config(path).get("env_kwargs") or {})))
         agent = load_model(path, env=env, device="cpu")
     result = evaluate(agent, env, args.episodes, seed=args.seed + EVAL_SEED_OFFSET)
-    hits = [(episode, collision_row(trace)) for episode, (trace, end) in enumerate(zip(env.episodes, result.ends))
+    dt = env.unwrapped.config.dt
+    hits = [(episode, collision_row(trace, dt)) for episode, (trace, end) in enumerate(zip(env.episodes, result.ends))
             if end == "collision: vehicle"]
 
     print(f"{args.driver} on {ENV_ID}, {args.episodes} episodes seeded {args.seed + EVAL_SEED_OFFSET:,}: "
