@@ -19,8 +19,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from driving_agent import ENV_ID, EVAL_EPISODES, RulesDriver, next_intersection
-from timing import Parser
+from timing import Parser, positive_int
 
+from sb3_cv_rl.errors import UsageError
+from sb3_cv_rl.training.env_factory import make_env
 from sb3_cv_rl.training.evaluation import evaluate
 from sb3_cv_rl.training.loading import load_model, read_run_config
 from sb3_cv_rl.training.trainer import EVAL_SEED_OFFSET
@@ -49,12 +51,12 @@ class IntersectionLog(gym.Wrapper):
 
 def collision_row(trace: list[tuple[float, float | None, bool]], dt: float) -> dict[str, Any]:
     """What the last steps (``dt`` seconds each) of an episode that ended hitting a car say about the hit."""
-    speed, distance, busy = trace[-1]
-    held = 0
+    speed, distance, _ = trace[-1]
+    held = 0  # steps the intersection had been held, counted back from the hit
     while held < len(trace) and trace[-1 - held][2]:
         held += 1
     row: dict[str, Any] = {"speed": speed, "inside": distance is not None and distance <= 0,
-                           "held_s": held * dt if busy else 0.0}
+                           "held_s": held * dt}
     if held:
         speed_then, distance_then, _ = trace[-held]
         row.update(distance_then=distance_then, speed_then=speed_then, stop_m=speed_then ** 2 / (2 * BRAKING))
@@ -71,7 +73,7 @@ def main() -> None:
     parser = Parser(description=__doc__.splitlines()[0])
     parser.add_argument("driver", help="a run folder, or rules / cruise")
     parser.add_argument("--seed", type=int, default=0, help="episodes seeded 10,000 + seed (default 0)")
-    parser.add_argument("--episodes", type=int, default=EVAL_EPISODES, help="episodes (default 20)")
+    parser.add_argument("--episodes", type=positive_int, default=EVAL_EPISODES, help="episodes (default 20)")
     args = parser.parse_args()
 
     if args.driver in ("rules", "cruise"):
@@ -81,8 +83,11 @@ def main() -> None:
         path = Path(args.driver)
         if not path.exists():
             parser.error(f"{path}: no such run folder (or give rules / cruise)")
-        env = IntersectionLog(gym.make(ENV_ID, **(read_run_config(path).get("env_kwargs") or {})))
-        agent = load_model(path, env=env, device="cpu")
+        try:
+            env = IntersectionLog(make_env(ENV_ID, read_run_config(path).get("env_kwargs")))
+            agent = load_model(path, env=env, device="cpu")
+        except UsageError as error:
+            parser.error(str(error))
     result = evaluate(agent, env, args.episodes, seed=args.seed + EVAL_SEED_OFFSET)
     dt = env.unwrapped.config.dt
     hits = [(episode, collision_row(trace, dt)) for episode, (trace, end) in enumerate(zip(env.episodes, result.ends))
