@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
+import yaml
 
 from sb3_cv_rl.errors import UsageError
 from sb3_cv_rl.training.trainer import TrainSettings, summary_line, train
@@ -135,8 +137,6 @@ def test_torch_threads_for_cnns_use_every_core_up_to_omp_num_threads(monkeypatch
 
 
 def test_a_presets_env_kwargs_are_used_under_the_users(tmp_path, monkeypatch):
-    import yaml
-
     from sb3_cv_rl.training import presets
 
     table = presets.preset_table("qlearning")
@@ -147,7 +147,5 @@ def test_a_presets_env_kwargs_are_used_under_the_users(tmp_path, monkeypatch):
     run_dir = next((tmp_path / "FrozenLake-v1").iterdir())
     config = yaml.safe_load((run_dir / "config.yaml").read_text())
     assert config["env_kwargs"] == {"desc": ["SF", "HG"], "is_slippery": True}  # the user's value wins
-    import numpy as np
-
     assert np.load(run_dir / "qtable.npz")["q_table"].shape[0] == 4  # the preset's 2x2 map was played
     assert summary["eval_episodes"] == 2
