@@ -17,12 +17,17 @@ evaluation seeds for
   n-step-10   multi with 10-step returns (n_steps=10)
   crash-1000  multi with a collision costing 1000 instead of 200 (reward_weights={r_collision: 1000});
               its mean return is under those weights, its route completion and collisions compare
+  dqfd        multi learning from the rules driver's drives as well as its own (DQfD): the rules driver
+              drives 20,000 of the agent's steps first, 5,000 gradient steps on them alone, then a
+              quarter of every batch is theirs, with a large-margin loss (0.8) towards the rules
+              driver's action; exploration from 0.1 instead of 1, as the agent starts off driving
   lidar-40m   multi with LIDAR images of a 48 m square, 40 m of it ahead (obs_range=48, d_behind=8:
               0.75 m a pixel), where the default shows 20 m: far enough to stop, braking at 1 m/s²,
               for a car in an intersection before reaching it
 
 Every DQN agent is train.py's preset for the env with only the named change, trained through
 ``train()`` (run folders under --output), then evaluated on 20 episodes seeded 10,000 + seed.
+Every agent has the same env steps: a teacher's demonstration steps count among them.
 Each agent's figures are saved as ``<output>/results/<agent>-<steps>-s<seed>.json`` when it
 is done, and the Markdown table (route completion, collision rate, mean return, train steps/s,
 wall time; medians over seeds; how the evaluation episodes of all seeds ended) and the plot of
@@ -48,6 +53,7 @@ import numpy as np
 from timing import Parser
 
 from sb3_cv_rl.cli import _timesteps
+from sb3_cv_rl.envs.driving.rules_driver import RulesDriver
 from sb3_cv_rl.training.evaluation import RandomAgent, evaluate
 from sb3_cv_rl.training.plots import rolling_mean
 from sb3_cv_rl.training.trainer import EVAL_SEED_OFFSET, TrainSettings, train
@@ -69,64 +75,11 @@ AGENTS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "n-step-10": ({}, {"n_steps": 10}),
     "crash-1000": ({"reward_weights": {"r_collision": 1000}}, {}),
     "lidar-40m": ({"obs_range": 48.0, "d_behind": 8.0}, {}),
+    "dqfd": ({}, {"demonstrations": {"teacher": "rules", "steps": 20_000, "pretrain_steps": 5_000, "fraction": 0.25,
+                                     "margin": 0.8},
+                  "learning_starts": 1_000, "exploration_initial_eps": 0.1}),
 }
 NAMES = ["random", "rules", "cruise", *AGENTS]
-
-CRUISE_SPEED, APPROACH_SPEED, APPROACH_DISTANCE = 7.5, 5.0, 25.0  # [m/s], [m/s], [m]
-
-
-def next_intersection(world: Any) -> tuple[float | None, bool]:
-    """The route's next connector lane (an intersection's lane) within 3 lanes of the ego:
-    its distance along the route (<= 0 while the ego is on it; None if there is none) and
-    whether a traffic car holds (has reserved) or drives a connector that conflicts with it."""
-    simulation, route, progress = world._simulation, world._route, world._progress
-    network, traffic = simulation.network, simulation.traffic
-    position = route.position_at(progress)
-    for index in range(position, min(position + 3, len(route.lanes))):
-        lane = route.lanes[index]
-        if not network.is_connector[lane]:
-            continue
-        conflicts = network.conflicts[lane] | {lane}
-        busy = any(held in conflicts or (network.is_connector[car_lane] and car_lane in conflicts)
-                   for held, car_lane in zip(traffic.reserved.tolist(), traffic.lane.tolist(), strict=True))
-        return route.lane_offsets[index] - progress, busy
-    return None, False
-
-
-class RulesDriver:
-    """``predict`` of a driver that reads the driving world's own state: lane error and speed
-    from the ``state`` vector, and from the simulator the next intersection (connector lane) on
-    the route and whether a traffic car holds or drives a conflicting one.
-
-    :param intersections: False: ignore intersections (no slowing, no waiting), the ``cruise``
-        driver.
-    """
-
-    def __init__(self, env: gym.Env, intersections: bool = True) -> None:
-        self.world = env.unwrapped
-        self.n_steer = len(self.world.config.discrete_steer)
-        self.intersections = intersections
-
-    def _intersection_ahead(self, speed: float) -> tuple[float | None, bool]:
-        """Distance to the next intersection ahead, and whether it is busy close enough to
-        matter (braking at 1 m/s^2 from ``speed``); (None, False) inside one or with none near."""
-        distance, busy = next_intersection(self.world)
-        if distance is None or distance <= 0:
-            return None, False
-        return distance, busy and distance < speed * speed / 2 + 3
-
-    def predict(self, obs: dict[str, np.ndarray], deterministic: bool = True) -> tuple[int, None]:
-        lateral, minus_delta_yaw, speed, vehicle_front = (float(v) for v in obs["state"])
-        steer_command = 1.5 * minus_delta_yaw - 0.5 * lateral  # positive steers right
-        steer = 2 if steer_command > 0.1 else (0 if steer_command < -0.1 else 1)  # of (-0.3, 0, 0.3)
-        distance, busy = self._intersection_ahead(speed) if self.intersections else (None, False)
-        target = APPROACH_SPEED if distance is not None and distance < APPROACH_DISTANCE else CRUISE_SPEED
-        if vehicle_front > 0.5 or busy or speed > target + 0.1:
-            accelerate = 0  # of (-1, 0, 1) m/s^2
-        else:
-            accelerate = 1 if speed > target - 0.2 else 2
-        return accelerate * self.n_steer + steer, None
-
 
 def run_agent(name: str, seed: int, steps: int, output: Path) -> dict[str, Any]:
     """Train (unless random) and evaluate one agent; its summary, plus its run folder."""
@@ -137,7 +90,8 @@ def run_agent(name: str, seed: int, steps: int, output: Path) -> dict[str, Any]:
         result = evaluate(agent, env, EVAL_EPISODES, seed=seed + EVAL_SEED_OFFSET)
         return {**result.summary(), "wall_time_s": None, "total_timesteps": 0, "run_dir": None}
     env_kwargs, hyperparams = AGENTS[name]
-    summary = train(TrainSettings(env_id=ENV_ID, seed=seed, timesteps=steps, eval_episodes=EVAL_EPISODES,
+    demo_steps = hyperparams.get("demonstrations", {}).get("steps", 0)
+    summary = train(TrainSettings(env_id=ENV_ID, seed=seed, timesteps=steps - demo_steps, eval_episodes=EVAL_EPISODES,
                                   output=str(output / name), env_kwargs=env_kwargs, hyperparams=hyperparams,
                                   device="cpu", progress=False))
     return summary
@@ -227,7 +181,8 @@ def main() -> None:
     print("| agent | route completion | collision rate | mean return | train steps/s | wall time (s) | episode ends |")
     print("| --- | ---: | ---: | ---: | ---: | ---: | --- |")
     for name, runs in results.items():
-        speeds = [s["total_timesteps"] / s["wall_time_s"] if s["wall_time_s"] else None for s in runs]
+        speeds = [(s["total_timesteps"] + (s.get("demonstrations") or {}).get("steps", 0)) / s["wall_time_s"]
+                  if s["wall_time_s"] else None for s in runs]
         print(f"| {name} | {fmt([s['route_completion'] for s in runs], '.3f')} | "
               f"{fmt([s['collision_rate'] for s in runs], '.2f')} | {fmt([s['mean_return'] for s in runs], '.0f')} | "
               f"{fmt(speeds, '.0f')} | {fmt([s['wall_time_s'] for s in runs], '.0f')} | {ends_text(runs)} |")

@@ -4,7 +4,8 @@ long before the hit the intersection had been held by a traffic car, and whether
 (1 m/s², the book's hardest) could have stopped the ego before the intersection.
 
 The driver is a run folder written by train.py (its best model, on the env its config.yaml
-names), or ``rules`` / ``cruise`` (the hand-written drivers of driving_agent.py). The episodes
+names), or ``rules`` / ``cruise`` (``sb3_cv_rl.envs.driving.rules_driver.RulesDriver``, with and without
+its intersection rules). The episodes
 are those of driving_agent.py's evaluation: 20 seeded 10,000 + seed.
 
     python benchmarks/driving_collisions.py trained/sb3_cv_rl-Driving-v0
@@ -18,9 +19,10 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from driving_agent import ENV_ID, EVAL_EPISODES, RulesDriver, next_intersection
+from driving_agent import ENV_ID, EVAL_EPISODES
 from timing import Parser, positive_int
 
+from sb3_cv_rl.envs.driving.rules_driver import RulesDriver, next_intersection
 from sb3_cv_rl.errors import UsageError
 from sb3_cv_rl.training.env_factory import make_env
 from sb3_cv_rl.training.evaluation import evaluate

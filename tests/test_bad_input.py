@@ -150,3 +150,15 @@ def test_a_full_disk_mid_run_is_one_line_and_leaves_no_half_written_folder(capsy
     check_usage_error(capsys, tmp_path, [*TRAIN, "--env", "sb3_cv_rl/FrozenLake-v0", "--output",
                                          str(tmp_path / "out")], "No space left on device", "nothing was kept")
     assert not any((tmp_path / "out").rglob("*.partial"))
+
+
+def test_demonstrations_by_a_teacher_that_cannot_drive_the_env_are_refused(capsys, tmp_path):
+    check_usage_error(capsys, tmp_path, TRAIN + ["--env", "CartPole-v1", "--output", str(tmp_path / "out"),
+                                                 "--hyperparams", "demonstrations={teacher: rules, steps: 100}"],
+                      "demonstrations.teacher='rules'", "RulesDriver drives sb3_cv_rl/Driving-v0")
+
+
+def test_bad_demonstrations_are_refused_before_anything_is_written(capsys, tmp_path):
+    check_usage_error(capsys, tmp_path, TRAIN + ["--env", "sb3_cv_rl/Driving-v0", "--output", str(tmp_path / "out"),
+                                                 "--hyperparams", "demonstrations={teacher: rules, steps: -3}"],
+                      "demonstrations.steps must be a whole number >= 1")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -149,3 +150,21 @@ def test_a_presets_env_kwargs_are_used_under_the_users(tmp_path, monkeypatch):
     assert config["env_kwargs"] == {"desc": ["SF", "HG"], "is_slippery": True}  # the user's value wins
     assert np.load(run_dir / "qtable.npz")["q_table"].shape[0] == 4  # the preset's 2x2 map was played
     assert summary["eval_episodes"] == 2
+
+
+def test_a_run_with_demonstrations_records_the_teachers_drives_and_loads_with_dqn(tmp_path):
+    from stable_baselines3 import DQN
+
+    demonstrations = {"teacher": "rules", "steps": 300, "pretrain_steps": 20, "fraction": 0.5}
+    summary = train(TrainSettings(env_id="sb3_cv_rl/Driving-v0", timesteps=300, eval_episodes=1, output=str(tmp_path),
+                                  progress=False, threads=1,
+                                  hyperparams={"demonstrations": demonstrations, "learning_starts": 100,
+                                               "eval_every": 0, "buffer_size": 1000}))
+    run_dir = Path(summary["run_dir"])
+    config = yaml.safe_load((run_dir / "config.yaml").read_text())
+    assert config["demonstrations"] == {**demonstrations, "margin": 0.8, "margin_weight": 1.0}
+    taught = summary["demonstrations"]
+    assert taught["steps"] == 300 and taught["pretrain_steps"] == 20
+    assert summary["total_timesteps"] == 300  # the learner's own steps; the teacher's are apart
+    model = DQN.load(run_dir / "model.zip")
+    assert model.num_timesteps == 300

@@ -13,12 +13,14 @@ from stable_baselines3 import DQN
 from stable_baselines3.common.type_aliases import DictReplayBufferSamples, ReplayBufferSamples
 from torch.nn import functional as F
 
+Batch = DictReplayBufferSamples | ReplayBufferSamples
+
 
 class DoubleDQN(DQN):
     """SB3's ``DQN`` (same arguments, same saved files: ``DQN.load`` reads them) whose targets
     are Double DQN's."""
 
-    def td_targets(self, batch: DictReplayBufferSamples | ReplayBufferSamples) -> th.Tensor:
+    def td_targets(self, batch: Batch) -> th.Tensor:
         """``r + gamma * Q_target(s', argmax_a Q(s', a))`` for a sampled batch, (N, 1)."""
         discounts = batch.discounts if batch.discounts is not None else self.gamma
         with th.no_grad():
@@ -26,15 +28,18 @@ class DoubleDQN(DQN):
             next_values = th.gather(self.q_net_target(batch.next_observations), dim=1, index=next_actions)
             return batch.rewards + (1 - batch.dones) * discounts * next_values
 
+    def batch_loss(self, batch_size: int) -> th.Tensor:
+        """The loss of one gradient step: Huber's on the TD errors of a sampled batch."""
+        batch = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
+        values = th.gather(self.q_net(batch.observations), dim=1, index=batch.actions.long())
+        return F.smooth_l1_loss(values, self.td_targets(batch))
+
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
         losses = []
         for _ in range(gradient_steps):
-            batch = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
-            targets = self.td_targets(batch)
-            values = th.gather(self.q_net(batch.observations), dim=1, index=batch.actions.long())
-            loss = F.smooth_l1_loss(values, targets)
+            loss = self.batch_loss(batch_size)
             losses.append(loss.item())
             self.policy.optimizer.zero_grad()
             loss.backward()

@@ -10,10 +10,11 @@ import yaml
 
 from sb3_cv_rl.errors import UsageError
 from sb3_cv_rl.keys import reject_unknown_keys
+from sb3_cv_rl.training.demonstrations import Demonstrations, parse_demonstrations
 
 #: Keys of a preset that configure the run rather than the learner's constructor.
 RUN_KEYS = ("n_timesteps", "eval_episodes", "policy", "reward_scale", "double_q", "eval_every",
-            "eval_every_episodes", "checkpoint_every")
+            "eval_every_episodes", "checkpoint_every", "demonstrations")
 
 #: The key of a preset entry that holds env constructor arguments (e.g. the driving world's
 #: sensor ranges); ``--env-kwargs`` overrides them key by key. Not a ``--hyperparams`` key.
@@ -36,6 +37,7 @@ class Preset:
     learner_kwargs: dict[str, Any] = field(default_factory=dict)
     checkpoint_every: int = 0
     env_kwargs: dict[str, Any] = field(default_factory=dict)
+    demonstrations: Demonstrations | None = None
 
 
 def preset_table(algo: str) -> dict[str, dict[str, Any]]:
@@ -110,10 +112,11 @@ def resolve_preset(
     eval_every = settings.pop("eval_every", 0)
     eval_every_episodes = settings.pop("eval_every_episodes", 10)
     checkpoint_every = settings.pop("checkpoint_every", 0)
+    demonstrations = parse_demonstrations(settings.pop("demonstrations", None))
     for key, value in (("eval_every", eval_every), ("eval_every_episodes", eval_every_episodes),
                        ("checkpoint_every", checkpoint_every)):
         if not isinstance(value, int) or isinstance(value, bool) or value < 0:
             raise UsageError(f"{key} must be an integer >= 0, got {value!r}")
     return Preset(algo, env_id, int(n_timesteps), int(eval_episodes), policy, float(reward_scale), double_q,
                   eval_every, max(1, eval_every_episodes), settings, checkpoint_every=checkpoint_every,
-                  env_kwargs=env_kwargs)
+                  env_kwargs=env_kwargs, demonstrations=demonstrations)

@@ -32,6 +32,12 @@ from sb3_cv_rl.training.checkpoints import (
     remove_checkpoint,
     write_checkpoint,
 )
+from sb3_cv_rl.training.demonstrations import (
+    DEMO_SEED_OFFSET,
+    build_teacher,
+    collect_demonstrations,
+    parse_demonstrations,
+)
 from sb3_cv_rl.training.env_factory import make_env, make_vec_env, resolve_env_id
 from sb3_cv_rl.training.episode_log import EpisodeLog, RecordEpisodes
 from sb3_cv_rl.training.evaluation import evaluate, figures_text, grid_map
@@ -76,21 +82,25 @@ def check_device(device: str) -> None:
             raise UsageError("--device cuda was asked for but no CUDA GPU is visible; use --device cpu or auto")
 
 
-def check_replay_memory(learner_kwargs: dict[str, Any], env: Any) -> int:
+def check_replay_memory(learner_kwargs: dict[str, Any], env: Any, demo_steps: int = 0) -> int:
     """Print the replay buffer's memory; refuse one that would not fit in the free memory.
 
+    :param demo_steps: transitions of a teacher's demonstrations, kept in a second buffer of
+        the same kind.
     :raises UsageError: the buffer is larger than the memory available now.
     """
     kwargs = algorithms.dqn_kwargs(learner_kwargs, env.observation_space)
-    needed, buffer_name = algorithms.replay_memory(kwargs, env.observation_space, env.action_space)
+    size = int(kwargs.get("buffer_size", 1_000_000)) + demo_steps
+    needed, buffer_name = algorithms.replay_memory({**kwargs, "buffer_size": size}, env.observation_space,
+                                                   env.action_space)
     available = algorithms.available_memory()
-    size = int(kwargs.get("buffer_size", 1_000_000))
     if available is not None and needed > available:
         raise UsageError(
             f"the replay buffer needs {needed / 1e9:.2f} GB ({size:,} transitions) but only "
             f"{available / 1e9:.2f} GB of memory is available; lower it with --hyperparams buffer_size=N"
         )
-    print(f"replay buffer: {buffer_name}, {size:,} transitions, {needed / 1e9:.2f} GB"
+    demos = f" ({demo_steps:,} of them demonstrations)" if demo_steps else ""
+    print(f"replay buffer: {buffer_name}, {size:,} transitions{demos}, {needed / 1e9:.2f} GB"
           + (f" of {available / 1e9:.1f} GB available" if available is not None else ""), file=sys.stderr)
     return needed
 
@@ -192,7 +202,8 @@ def recorded_preset(config: dict[str, Any]) -> Preset:
     return Preset(config["algo"], config["env_id"], int(config["total_timesteps"]), int(config["eval_episodes"]),
                   config.get("policy"), float(config.get("reward_scale", 1.0)), bool(config.get("double_q", False)),
                   int(config.get("eval_every", 0)), int(config.get("eval_every_episodes", 10)),
-                  dict(config.get("hyperparams") or {}), checkpoint_every=int(config.get("checkpoint_every", 0)))
+                  dict(config.get("hyperparams") or {}), checkpoint_every=int(config.get("checkpoint_every", 0)),
+                  demonstrations=parse_demonstrations(config.get("demonstrations")))
 
 
 def plan_run(settings: TrainSettings, recorded: dict[str, Any] | None = None) -> RunPlan:
@@ -218,7 +229,12 @@ def plan_run(settings: TrainSettings, recorded: dict[str, Any] | None = None) ->
             probe = make_env(settings.env_id, settings.env_kwargs)
         if algo == "dqn":
             algorithms.check_dqn_values(preset.learner_kwargs)
-            check_replay_memory(preset.learner_kwargs, probe)
+            demonstrations = preset.demonstrations
+            if demonstrations is not None:
+                build_teacher(demonstrations.teacher, probe)  # a teacher that cannot drive this env fails now
+                if settings.n_envs != 1:
+                    raise UsageError("demonstrations train with one env; leave --n-envs at 1")
+            check_replay_memory(preset.learner_kwargs, probe, demonstrations.steps if demonstrations else 0)
         policy = algorithms.policy_for(probe, preset.policy) if algo == "dqn" else None
         return RunPlan(
             settings, algo, preset,
@@ -249,12 +265,37 @@ def run_config(plan: RunPlan) -> dict[str, Any]:
         "eval_every": preset.eval_every,
         "eval_every_episodes": preset.eval_every_episodes,
         "checkpoint_every": plan.checkpoint_every,
+        "demonstrations": asdict(preset.demonstrations) if preset.demonstrations is not None else None,
         "torch_threads": plan.threads,
         "hyperparams": preset.learner_kwargs,
         "hyperparams_overrides": settings.hyperparams,
         "sb3_cv_rl_version": sb3_cv_rl.__version__,
         "command": " ".join(sys.argv),
     }
+
+
+def teach(plan: RunPlan, model: Any, pretrain: bool) -> dict[str, Any]:
+    """The preset's demonstrations: the teacher drives (episodes seeded ``seed +
+    DEMO_SEED_OFFSET``) into the model's demonstration buffer, then, unless ``pretrain`` is
+    False (a resumed run, whose weights have learnt from them already), the model takes its
+    pretraining gradient steps on them. Returns the teacher's figures for ``summary.json``."""
+    demonstrations, settings = plan.preset.demonstrations, plan.settings
+    assert demonstrations is not None
+    demo_env = make_vec_env(settings.env_id, settings.env_kwargs, 1, settings.seed + DEMO_SEED_OFFSET,
+                            reward_scale=plan.preset.reward_scale)
+    try:
+        figures: dict[str, Any] = collect_demonstrations(model, demo_env, demonstrations)
+    finally:
+        demo_env.close()
+    figures["steps"] = demonstrations.steps
+    if pretrain and demonstrations.pretrain_steps > 0:
+        start = time.perf_counter()
+        model.pretrain(demonstrations.pretrain_steps)
+        figures["pretrain_steps"] = demonstrations.pretrain_steps
+        figures["pretrain_seconds"] = round(time.perf_counter() - start, 1)
+        print(f"pretraining: {demonstrations.pretrain_steps:,} gradient steps on the demonstrations, "
+              f"{figures['pretrain_seconds']:.0f} s", file=sys.stderr, flush=True)
+    return figures
 
 
 def learn(plan: RunPlan, model: Any, folder: runs.RunFolder, log: EpisodeLog,
@@ -361,7 +402,9 @@ def train(settings: TrainSettings, resume_dir: str | Path | None = None) -> dict
         train_env = make_vec_env(settings.env_id, settings.env_kwargs, settings.n_envs, settings.seed, log,
                                  reward_scale=plan.preset.reward_scale)
     model = algorithms.build_learner(plan.algo, train_env, plan.preset.learner_kwargs, settings.seed,
-                                     settings.device, plan.policy, double_q=plan.preset.double_q)
+                                     settings.device, plan.policy, double_q=plan.preset.double_q,
+                                     demonstrations=plan.preset.demonstrations)
+    taught = teach(plan, model, pretrain=checkpoint is None) if plan.preset.demonstrations is not None else None
     if checkpoint is not None:
         model = restore_checkpoint(checkpoint, plan.algo, model, train_env, log, settings.device)
         folder = runs.RunFolder.reopen(checkpoint["run_dir"])
@@ -379,6 +422,8 @@ def train(settings: TrainSettings, resume_dir: str | Path | None = None) -> dict
         interrupted, keep_best, wall_time = learn(plan, model, folder, log, checkpoint)
         # 4. Save, evaluate (unless interrupted), plot.
         summary = save_and_evaluate(plan, model, folder, log, interrupted, keep_best, wall_time)
+        if taught is not None:
+            summary["demonstrations"] = taught
         if checkpoint is not None:
             summary["resumed_from_step"] = int(checkpoint["state"]["step"])
         summary["run_dir"] = str(folder.final_path)

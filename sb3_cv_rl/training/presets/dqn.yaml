@@ -11,6 +11,9 @@
 #                  plays best_model.zip
 #   checkpoint_every  write a checkpoint (model, replay buffer, progress) every this many
 #                  steps, and at least every 10 minutes, for train.py --resume (0: time only)
+#   demonstrations a teacher drives first and DQN learns from its drives too (DQfD, Double-DQN
+#                  targets): a mapping of teacher, steps, pretrain_steps, fraction, margin,
+#                  margin_weight (sb3_cv_rl/training/demonstrations.py); null: none
 # Classes are named as strings: policy_kwargs.features_extractor_class (MultiSensorExtractor,
 # CombinedExtractor, ...) and replay_buffer_class (Dict observations default to
 # LeanDictReplayBuffer, which stores each observation once).
@@ -24,6 +27,7 @@ default:
   eval_every: 0
   eval_every_episodes: 10
   checkpoint_every: 25000
+  demonstrations: null
   learning_rate: 0.0001
   buffer_size: 100000
   learning_starts: 1000
