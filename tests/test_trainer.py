@@ -168,3 +168,13 @@ def test_a_run_with_demonstrations_records_the_teachers_drives_and_loads_with_dq
     assert summary["total_timesteps"] == 300  # the learner's own steps; the teacher's are apart
     model = DQN.load(run_dir / "model.zip")
     assert model.num_timesteps == 300
+
+
+def test_a_resumed_run_reads_its_demonstrations_from_its_config():
+    from sb3_cv_rl.training.trainer import plan_run, recorded_preset, run_config
+
+    plan = plan_run(TrainSettings(env_id="sb3_cv_rl/Driving-v0", progress=False,
+                                  hyperparams={"demonstrations": {"teacher": "rules", "steps": 50, "margin": 0.3}}))
+    config = yaml.safe_load(yaml.safe_dump(run_config(plan)))
+    assert recorded_preset(config).demonstrations == plan.preset.demonstrations
+    assert plan.preset.demonstrations is not None and plan.preset.demonstrations.margin == 0.3
