@@ -21,7 +21,6 @@ evaluation seeds for
               drives 20,000 of the agent's steps first, 5,000 gradient steps on them alone, then a
               quarter of every batch is theirs, with a large-margin loss (0.8) towards the rules
               driver's action; exploration from 0.1 instead of 1, as the agent starts off driving
-  dqfd-share-0.1  dqfd with a tenth of every batch from the demonstrations instead of a quarter
   lidar-40m   multi with LIDAR images of a 48 m square, 40 m of it ahead (obs_range=48, d_behind=8:
               0.75 m a pixel), where the default shows 20 m: far enough to stop, braking at 1 m/s²,
               for a car in an intersection before reaching it
@@ -79,9 +78,6 @@ AGENTS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "dqfd": ({}, {"demonstrations": {"teacher": "rules", "steps": 20_000, "pretrain_steps": 5_000, "fraction": 0.25,
                                      "margin": 0.8},
                   "learning_starts": 1_000, "exploration_initial_eps": 0.1}),
-    "dqfd-share-0.1": ({}, {"demonstrations": {"teacher": "rules", "steps": 20_000, "pretrain_steps": 5_000,
-                                               "fraction": 0.1, "margin": 0.8},
-                            "learning_starts": 1_000, "exploration_initial_eps": 0.1}),
 }
 NAMES = ["random", "rules", "cruise", *AGENTS]
 
