@@ -17,8 +17,6 @@ evaluation and best-model episodes.
 
 from __future__ import annotations
 
-import sys
-import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -91,22 +89,18 @@ def build_teacher(name: str, env: Any) -> Any:
         raise UsageError(f"demonstrations.teacher={name!r}: {error}") from None
 
 
-def collect_demonstrations(model: Any, vec_env: Any, demonstrations: Demonstrations) -> dict[str, float]:
+def collect_demonstrations(model: Any, vec_env: Any, demonstrations: Demonstrations) -> None:
     """Let the teacher drive ``vec_env`` (one env) for ``demonstrations.steps`` steps, into a
     new replay buffer of the model's buffer class and arguments, set as ``model.demo_buffer``.
     The env is wrapped as the model wraps its own (channel-last images transposed), so the
     teacher's transitions are stored as the learner's are; the teacher sees those observations.
-
-    :returns: the teacher's episodes: how many, their mean route completion and collision rate
-        where the env reports them, and the seconds it took.
     """
-    from sb3_cv_rl.policies.dqfd import add_transitions
-
-    start = time.perf_counter()
-    if vec_env.num_envs != 1:
-        raise UsageError(f"demonstrations are driven in one env, got a VecEnv of {vec_env.num_envs}")
     from stable_baselines3.common.base_class import BaseAlgorithm
 
+    from sb3_cv_rl.policies.dqfd import add_transitions
+
+    if vec_env.num_envs != 1:
+        raise UsageError(f"demonstrations are driven in one env, got a VecEnv of {vec_env.num_envs}")
     teacher = build_teacher(demonstrations.teacher, vec_env.envs[0])
     vec_env = BaseAlgorithm._wrap_env(vec_env, verbose=0, monitor_wrapper=False)
     if vec_env.observation_space != model.observation_space:
@@ -115,23 +109,10 @@ def collect_demonstrations(model: Any, vec_env: Any, demonstrations: Demonstrati
     buffer = type(model.replay_buffer)(demonstrations.steps + 1, model.observation_space, model.action_space,
                                        device=model.device, n_envs=1, **model.replay_buffer_kwargs)
     obs = vec_env.reset()
-    ends: list[dict[str, Any]] = []
     for _ in range(demonstrations.steps):
         single = {key: value[0] for key, value in obs.items()} if isinstance(obs, dict) else obs[0]
         actions = np.array([teacher.predict(single)[0]])
         new_obs, rewards, dones, infos = vec_env.step(actions)
         add_transitions(buffer, obs, new_obs, actions, rewards, dones, infos)
-        ends.extend(info for info, done in zip(infos, dones, strict=True) if done)
         obs = new_obs
     model.demo_buffer = buffer
-    figures: dict[str, float] = {"episodes": len(ends), "seconds": round(time.perf_counter() - start, 1)}
-    for key, name in (("route_completion", "route_completion"), ("collision", "collision_rate")):
-        values = [float(bool(info[key])) if key == "collision" else float(info[key]) for info in ends if key in info]
-        if values:
-            figures[name] = round(float(np.mean(values)), 4)
-    print(f"demonstrations: {demonstrations.steps:,} steps of the {demonstrations.teacher} teacher, "
-          f"{len(ends)} episodes ended"
-          + (f", route completion {figures['route_completion']:.3f}" if "route_completion" in figures else "")
-          + (f", collisions {figures['collision_rate']:.2f}" if "collision_rate" in figures else "")
-          + f", {figures['seconds']:.0f} s", file=sys.stderr, flush=True)
-    return figures

@@ -281,12 +281,23 @@ def teach(plan: RunPlan, model: Any, pretrain: bool) -> dict[str, Any]:
     pretraining gradient steps on them. Returns the teacher's figures for ``summary.json``."""
     demonstrations, settings = plan.preset.demonstrations, plan.settings
     assert demonstrations is not None
-    demo_env = make_vec_env(settings.env_id, settings.env_kwargs, 1, settings.seed + DEMO_SEED_OFFSET,
+    start = time.perf_counter()
+    log = EpisodeLog()  # the teacher's episodes, as a training run logs its own
+    demo_env = make_vec_env(settings.env_id, settings.env_kwargs, 1, settings.seed + DEMO_SEED_OFFSET, log,
                             reward_scale=plan.preset.reward_scale)
     try:
-        figures: dict[str, Any] = collect_demonstrations(model, demo_env, demonstrations)
+        collect_demonstrations(model, demo_env, demonstrations)
     finally:
         demo_env.close()
+    figures: dict[str, Any] = {"episodes": len(log.rows), "seconds": round(time.perf_counter() - start, 1)}
+    for column, key in (("route_completion", "route_completion"), ("collision", "collision_rate")):
+        if log.column(column):
+            figures[key] = round(float(np.mean(log.column(column))), 4)
+    print(f"demonstrations: {demonstrations.steps:,} steps of the {demonstrations.teacher} teacher, "
+          f"{len(log.rows)} episodes ended"
+          + (f", route completion {figures['route_completion']:.3f}" if "route_completion" in figures else "")
+          + (f", collisions {figures['collision_rate']:.2f}" if "collision_rate" in figures else "")
+          + f", {figures['seconds']:.0f} s", file=sys.stderr, flush=True)
     figures["steps"] = demonstrations.steps
     if pretrain and demonstrations.pretrain_steps > 0:
         start = time.perf_counter()
