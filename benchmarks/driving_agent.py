@@ -24,6 +24,8 @@ evaluation seeds for
   lidar-40m   multi with LIDAR images of a 48 m square, 40 m of it ahead (obs_range=48, d_behind=8:
               0.75 m a pixel), where the default shows 20 m: far enough to stop, braking at 1 m/s²,
               for a car in an intersection before reaching it
+  dqfd-lidar-40m  dqfd on lidar-40m's LIDAR images: the crossing cars that tell a held
+              intersection from a free one come into view before the car must brake for them
 
 Every DQN agent is train.py's preset for the env with only the named change, trained through
 ``train()`` (run folders under --output), then evaluated on 20 episodes seeded 10,000 + seed.
@@ -79,6 +81,9 @@ AGENTS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
                                      "margin": 0.8},
                   "learning_starts": 1_000, "exploration_initial_eps": 0.1}),
 }
+#: dqfd on lidar-40m's LIDAR view: the teacher's drives teach slowing for a held intersection,
+#: the longer view shows the crossing cars that tell a held intersection from a free one.
+AGENTS["dqfd-lidar-40m"] = (AGENTS["lidar-40m"][0], AGENTS["dqfd"][1])
 NAMES = ["random", "rules", "cruise", *AGENTS]
 
 def run_agent(name: str, seed: int, steps: int, output: Path) -> dict[str, Any]:

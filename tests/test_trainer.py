@@ -155,9 +155,10 @@ def test_a_presets_env_kwargs_are_used_under_the_users(tmp_path, monkeypatch):
 def test_a_run_with_demonstrations_records_the_teachers_drives_and_loads_with_dqn(tmp_path):
     from stable_baselines3 import DQN
 
+    # the teacher drives one env of its own; the learner here trains in two
     demonstrations = {"teacher": "rules", "steps": 300, "pretrain_steps": 20, "fraction": 0.5}
-    summary = train(TrainSettings(env_id="sb3_cv_rl/Driving-v0", timesteps=300, eval_episodes=1, output=str(tmp_path),
-                                  progress=False, threads=1,
+    summary = train(TrainSettings(env_id="sb3_cv_rl/Driving-v0", timesteps=320, eval_episodes=1, output=str(tmp_path),
+                                  progress=False, threads=1, n_envs=2,
                                   hyperparams={"demonstrations": demonstrations, "learning_starts": 100,
                                                "eval_every": 0, "buffer_size": 1000}))
     run_dir = Path(summary["run_dir"])
@@ -165,9 +166,9 @@ def test_a_run_with_demonstrations_records_the_teachers_drives_and_loads_with_dq
     assert config["demonstrations"] == {**demonstrations, "margin": 0.8, "margin_weight": 1.0}
     taught = summary["demonstrations"]
     assert taught["steps"] == 300 and taught["pretrain_steps"] == 20
-    assert summary["total_timesteps"] == 300  # the learner's own steps; the teacher's are apart
+    assert summary["total_timesteps"] == 320  # the learner's own steps; the teacher's are apart
     model = DQN.load(run_dir / "model.zip")
-    assert model.num_timesteps == 300
+    assert model.num_timesteps == 320 and model.n_envs == 2
 
 
 def test_a_resumed_run_reads_its_demonstrations_from_its_config():

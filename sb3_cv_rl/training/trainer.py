@@ -232,8 +232,6 @@ def plan_run(settings: TrainSettings, recorded: dict[str, Any] | None = None) ->
             demonstrations = preset.demonstrations
             if demonstrations is not None:
                 build_teacher(demonstrations.teacher, probe)  # a teacher that cannot drive this env fails now
-                if settings.n_envs != 1:
-                    raise UsageError("demonstrations train with one env; leave --n-envs at 1")
             check_replay_memory(preset.learner_kwargs, probe, demonstrations.steps if demonstrations else 0)
         policy = algorithms.policy_for(probe, preset.policy) if algo == "dqn" else None
         return RunPlan(
