@@ -17,6 +17,7 @@ evaluation and best-model episodes.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -25,9 +26,17 @@ import numpy as np
 from sb3_cv_rl.errors import UsageError
 from sb3_cv_rl.keys import reject_unknown_keys
 
-#: The teachers a preset may name; each is built as ``Teacher(env)`` on the unwrapped env and
-#: acts through ``predict(obs)``.
-TEACHERS = {"rules": "sb3_cv_rl.envs.driving.rules_driver:RulesDriver"}
+
+def _rules_driver() -> Any:
+    # imported when a run asks for it, so that importing the presets does not import the driving world
+    from sb3_cv_rl.envs.driving.rules_driver import RulesDriver
+
+    return RulesDriver
+
+
+#: The teachers a preset may name, each a function that gives its class; a teacher is built as
+#: ``Teacher(env)`` on the unwrapped env and acts through ``predict(obs)``.
+TEACHERS: dict[str, Callable[[], Any]] = {"rules": _rules_driver}
 #: The teacher's episodes are seeded apart from training's (0), evaluation's and best-model's.
 DEMO_SEED_OFFSET = 30_000
 
@@ -81,10 +90,8 @@ def build_teacher(name: str, env: Any) -> Any:
 
     :raises UsageError: the teacher cannot drive this env.
     """
-    module_name, _, attribute = TEACHERS[name].partition(":")
-    teacher_class = getattr(__import__(module_name, fromlist=[attribute]), attribute)
     try:
-        return teacher_class(env)
+        return TEACHERS[name]()(env)
     except ValueError as error:
         raise UsageError(f"demonstrations.teacher={name!r}: {error}") from None
 
