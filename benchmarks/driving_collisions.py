@@ -1,7 +1,11 @@
 """Where and why a driver hits cars on sb3_cv_rl/Driving-v0: every collision with a vehicle in
 the evaluation episodes, with the ego's speed, whether it was inside the intersection, and how
 long before the hit the intersection had been held by a traffic car, and whether braking then
-(1 m/s², the book's hardest) could have stopped the ego before the intersection.
+(1 m/s², the book's hardest) could have stopped the ego before the intersection. Then, over
+every step within 25 m of an intersection that a car holds, where the nearest such car is:
+inside the LIDAR image's square, inside the dashcam's field of view, and how wide it is there
+(pixels): what the sensors could show of a held intersection (an upper bound: buildings may
+hide the car).
 
 The driver is a run folder written by train.py (its best model, on the env its config.yaml
 names), or ``rules`` / ``cruise`` (``sb3_cv_rl.envs.driving.rules_driver.RulesDriver``, with and without
@@ -14,8 +18,9 @@ are those of driving_agent.py's evaluation: 20 seeded 10,000 + seed.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -30,15 +35,23 @@ from sb3_cv_rl.training.loading import load_model, read_run_config
 from sb3_cv_rl.training.trainer import EVAL_SEED_OFFSET
 
 BRAKING = 1.0  # [m/s^2] the book's action -1
+CAR_WIDTH = 2.0  # [m] of a traffic car
+VIEW_BINS = ((0.0, 8.0), (8.0, 16.0), (16.0, 25.0))  # [m] the ego's distance to the held intersection
+
+
+class Step(NamedTuple):
+    speed: float  # [m/s] the ego's
+    distance: float | None  # [m] to the route's next intersection, <= 0 inside it, None: none near
+    held: bool  # a traffic car holds or drives a conflicting lane of it
+    holder: tuple[float, float] | None  # the nearest such car, [m] ahead of and left of the ego
 
 
 class IntersectionLog(gym.Wrapper):
-    """Records, every step, the ego's speed and the route's next intersection (its distance,
-    <= 0 inside it, and whether a traffic car holds a conflicting lane); one list per episode."""
+    """Records a :class:`Step` every step; one list per episode."""
 
     def __init__(self, env: gym.Env) -> None:
         super().__init__(env)
-        self.episodes: list[list[tuple[float, float | None, bool]]] = []
+        self.episodes: list[list[Step]] = []
 
     def reset(self, **kwargs: Any):
         self.episodes.append([])
@@ -47,27 +60,57 @@ class IntersectionLog(gym.Wrapper):
     def step(self, action: Any):
         result = self.env.step(action)
         world = self.env.unwrapped
-        self.episodes[-1].append((float(world._simulation.ego.speed), *next_intersection(world)))
+        ego, poses = world._simulation.ego, world._simulation.traffic.poses
+        distance, holders = next_intersection(world)
+        holder = None
+        if holders:
+            cos, sin = math.cos(ego.heading), math.sin(ego.heading)
+            offsets = [((poses[car, 0] - ego.x) * cos + (poses[car, 1] - ego.y) * sin,
+                        (poses[car, 1] - ego.y) * cos - (poses[car, 0] - ego.x) * sin) for car in holders]
+            holder = min(offsets, key=lambda offset: math.hypot(*offset))
+        self.episodes[-1].append(Step(float(ego.speed), distance, bool(holders), holder))
         return result
 
 
-def collision_row(trace: list[tuple[float, float | None, bool]], dt: float) -> dict[str, Any]:
+def view_rows(traces: list[list[Step]], config: Any) -> list[dict[str, Any]]:
+    """Per bin of the ego's distance to a held intersection: the steps, and the share of them
+    whose nearest holding car is inside the LIDAR image's square and inside the dashcam's field
+    of view, with its median width in dashcam pixels there."""
+    half_fov = math.radians(config.camera_fov) / 2
+    focal = config.obs_size / 2 / math.tan(half_fov)  # [px] the dashcam's focal length
+    rows = []
+    for low, high in VIEW_BINS:
+        holders = [step.holder for trace in traces for step in trace
+                   if step.holder is not None and step.distance is not None and low < step.distance <= high]
+        ahead_of_square = config.obs_range - config.d_behind
+        in_lidar = [-config.d_behind <= ahead <= ahead_of_square and abs(left) <= config.obs_range / 2
+                    for ahead, left in holders]
+        widths = [CAR_WIDTH * focal / ahead for ahead, left in holders
+                  if ahead > 0 and abs(math.atan2(left, ahead)) <= half_fov]
+        rows.append({"bin": (low, high), "steps": len(holders),
+                     "lidar": float(np.mean(in_lidar)) if holders else math.nan,
+                     "camera": len(widths) / len(holders) if holders else math.nan,
+                     "camera_px": float(np.median(widths)) if widths else math.nan})
+    return rows
+
+
+def collision_row(trace: list[Step], dt: float) -> dict[str, Any]:
     """What the last steps (``dt`` seconds each) of an episode that ended hitting a car say about the hit."""
-    speed, distance, _ = trace[-1]
+    speed, distance = trace[-1].speed, trace[-1].distance
     held = 0  # steps the intersection had been held, counted back from the hit
-    while held < len(trace) and trace[-1 - held][2]:
+    while held < len(trace) and trace[-1 - held].held:
         held += 1
     row: dict[str, Any] = {"speed": speed, "inside": distance is not None and distance <= 0,
                            "held_s": held * dt}
     if held:
-        speed_then, distance_then, _ = trace[-held]
+        speed_then, distance_then = trace[-held].speed, trace[-held].distance
         row.update(distance_then=distance_then, speed_then=speed_then, stop_m=speed_then ** 2 / (2 * BRAKING))
     return row
 
 
-def approach_speed(traces: list[list[tuple[float, float | None, bool]]]) -> float:
+def approach_speed(traces: list[list[Step]]) -> float:
     """Mean speed over the steps within 10 m before an intersection."""
-    speeds = [speed for trace in traces for speed, distance, _ in trace if distance is not None and 0 < distance < 10]
+    speeds = [step.speed for trace in traces for step in trace if step.distance is not None and 0 < step.distance < 10]
     return float(np.mean(speeds)) if speeds else float("nan")
 
 
@@ -108,6 +151,18 @@ def main() -> None:
     stoppable = sum(1 for _, row in hits if "distance_then" in row and row["distance_then"] >= row["stop_m"])
     print(f"\n{stoppable} of {len(hits)} hits: the ego was at least its stopping distance from the intersection when "
           "a car took it")
+
+    config = env.unwrapped.config
+    print(f"\nThe nearest car holding the intersection ahead: in the LIDAR image ({config.obs_range:g} m square, "
+          f"{config.obs_range - config.d_behind:g} m of it ahead) and in the dashcam's {config.camera_fov:g}° view "
+          f"({config.obs_size} px wide)\n")
+    print("| distance to the intersection (m) | steps | inside the LIDAR square | inside the dashcam's view "
+          "| its width in the dashcam (px, median) |")
+    print("| --- | ---: | ---: | ---: | ---: |")
+    for row in view_rows(env.episodes, config):
+        low, high = row["bin"]
+        print(f"| {low:g}–{high:g} | {row['steps']} | {row['lidar']:.2f} | {row['camera']:.2f} "
+              f"| {row['camera_px']:.1f} |")
 
 
 if __name__ == "__main__":

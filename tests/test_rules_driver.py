@@ -23,14 +23,14 @@ def test_it_brakes_for_a_busy_intersection_it_could_still_stop_before(monkeypatc
     env.reset(seed=0)
     driver = RulesDriver(env)
     moving = {"state": np.array([0.0, 0.0, 5.0, 0.0], np.float32)}  # in the lane centre at 5 m/s
-    monkeypatch.setattr("sb3_cv_rl.envs.driving.rules_driver.next_intersection", lambda world: (10.0, True))
+    monkeypatch.setattr("sb3_cv_rl.envs.driving.rules_driver.next_intersection", lambda world: (10.0, [0]))
     assert driver.predict(moving)[0] // 3 == 0  # brake: 10 m ahead, stopping takes 12.5 m + 3
-    monkeypatch.setattr("sb3_cv_rl.envs.driving.rules_driver.next_intersection", lambda world: (10.0, False))
+    monkeypatch.setattr("sb3_cv_rl.envs.driving.rules_driver.next_intersection", lambda world: (10.0, []))
     assert driver.predict(moving)[0] // 3 == 1  # free: hold the approach speed, 5 m/s
     assert RulesDriver(env, intersections=False).predict(moving)[0] // 3 == 2  # up to 7.5 m/s
     monkeypatch.undo()
-    distance, busy = next_intersection(env.unwrapped)
-    assert distance is None or isinstance(busy, bool)
+    distance, holders = next_intersection(env.unwrapped)
+    assert distance is None or all(0 <= car < env.unwrapped._simulation.traffic.count for car in holders)
 
 
 def test_it_refuses_an_env_it_cannot_drive():

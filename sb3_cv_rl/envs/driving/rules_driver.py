@@ -18,10 +18,11 @@ import numpy as np
 CRUISE_SPEED, APPROACH_SPEED, APPROACH_DISTANCE = 7.5, 5.0, 25.0  # [m/s], [m/s], [m]
 
 
-def next_intersection(world: Any) -> tuple[float | None, bool]:
+def next_intersection(world: Any) -> tuple[float | None, list[int]]:
     """The route's next connector lane (an intersection's lane) within 3 lanes of the ego:
-    its distance along the route (<= 0 while the ego is on it; None if there is none) and
-    whether a traffic car holds (has reserved) or drives a connector that conflicts with it.
+    its distance along the route (<= 0 while the ego is on it; None if there is none) and the
+    traffic cars (indices) that hold (have reserved) or drive a connector that conflicts with
+    it; none: the intersection is free.
 
     :param world: the driving env (``env.unwrapped``).
     """
@@ -33,10 +34,11 @@ def next_intersection(world: Any) -> tuple[float | None, bool]:
         if not network.is_connector[lane]:
             continue
         conflicts = network.conflicts[lane] | {lane}
-        busy = any(held in conflicts or (network.is_connector[car_lane] and car_lane in conflicts)
-                   for held, car_lane in zip(traffic.reserved.tolist(), traffic.lane.tolist(), strict=True))
-        return route.lane_offsets[index] - progress, busy
-    return None, False
+        holders = [car for car, (held, car_lane) in enumerate(zip(traffic.reserved.tolist(), traffic.lane.tolist(),
+                                                                  strict=True))
+                   if held in conflicts or (network.is_connector[car_lane] and car_lane in conflicts)]
+        return route.lane_offsets[index] - progress, holders
+    return None, []
 
 
 class RulesDriver:
@@ -63,10 +65,10 @@ class RulesDriver:
     def _intersection_ahead(self, speed: float) -> tuple[float | None, bool]:
         """Distance to the next intersection ahead, and whether it is busy close enough to
         matter (braking at 1 m/s^2 from ``speed``); (None, False) inside one or with none near."""
-        distance, busy = next_intersection(self.world)
+        distance, holders = next_intersection(self.world)
         if distance is None or distance <= 0:
             return None, False
-        return distance, busy and distance < speed * speed / 2 + 3
+        return distance, bool(holders) and distance < speed * speed / 2 + 3
 
     def predict(self, obs: dict[str, np.ndarray], state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[int, None]:
