@@ -2,10 +2,10 @@
 the evaluation episodes, with the ego's speed, whether it was inside the intersection, and how
 long before the hit the intersection had been held by a traffic car, and whether braking then
 (1 m/s², the book's hardest) could have stopped the ego before the intersection. Then, over
-every step within 25 m of an intersection that a car holds, where the nearest such car is:
-inside the LIDAR image's square, inside the dashcam's field of view, and how wide it is there
-(pixels): what the sensors could show of a held intersection (an upper bound: buildings may
-hide the car).
+every step within 25 m of an intersection that a car holds, whether one of the cars that hold
+it is inside the LIDAR image's square and inside the dashcam's view, and how many dashcam
+pixels wide: what the sensors could show of a held intersection (buildings that may hide a car
+are not taken into account).
 
 The driver is a run folder written by train.py (its best model, on the env its config.yaml
 names), or ``rules`` / ``cruise`` (``sb3_cv_rl.envs.driving.rules_driver.RulesDriver``, with and without
@@ -27,7 +27,11 @@ import numpy as np
 from driving_agent import ENV_ID, EVAL_EPISODES
 from timing import Parser, positive_int
 
+from sb3_cv_rl.envs.driving.env import DrivingEnv
+from sb3_cv_rl.envs.driving.geometry import box_corners
+from sb3_cv_rl.envs.driving.rendering import Dashcam
 from sb3_cv_rl.envs.driving.rules_driver import RulesDriver, next_intersection
+from sb3_cv_rl.envs.driving.vehicles import CAR_LENGTH, CAR_WIDTH
 from sb3_cv_rl.errors import UsageError
 from sb3_cv_rl.training.env_factory import make_env
 from sb3_cv_rl.training.evaluation import evaluate
@@ -35,7 +39,6 @@ from sb3_cv_rl.training.loading import load_model, read_run_config
 from sb3_cv_rl.training.trainer import EVAL_SEED_OFFSET
 
 BRAKING = 1.0  # [m/s^2] the book's action -1
-CAR_WIDTH = 2.0  # [m] of a traffic car
 VIEW_BINS = ((0.0, 8.0), (8.0, 16.0), (16.0, 25.0))  # [m] the ego's distance to the held intersection
 
 
@@ -43,7 +46,29 @@ class Step(NamedTuple):
     speed: float  # [m/s] the ego's
     distance: float | None  # [m] to the route's next intersection, <= 0 inside it, None: none near
     held: bool  # a traffic car holds or drives a conflicting lane of it
-    holder: tuple[float, float] | None  # the nearest such car, [m] ahead of and left of the ego
+    in_lidar: bool  # one of those cars has a corner inside the LIDAR image's square
+    camera_px: float  # the widest of them in the dashcam image [px]; 0: none in its view
+
+
+def holders_seen(world: DrivingEnv, holders: list[int], dashcam: Dashcam) -> tuple[bool, float]:
+    """Whether any of the traffic cars ``holders`` has a corner inside the LIDAR image's square,
+    and the width in dashcam pixels of the widest one in the dashcam's view (0: none), by the
+    dashcam's own pinhole geometry; buildings that may hide a car are not taken into account."""
+    config, ego = world.config, world._simulation.ego
+    poses = world._simulation.traffic.poses[holders]
+    corners = box_corners(poses[:, 0], poses[:, 1], poses[:, 2], CAR_LENGTH, CAR_WIDTH)  # (N, 4, 2)
+    cos, sin, offsets = math.cos(ego.heading), math.sin(ego.heading), corners - (ego.x, ego.y)
+    ahead, lateral = offsets @ (cos, sin), offsets @ (-sin, cos)  # [m] ahead of and left of the ego
+    in_lidar = bool(np.any((ahead >= -config.d_behind) & (ahead <= config.obs_range - config.d_behind)
+                           & (np.abs(lateral) <= config.obs_range / 2)))
+    camera_x, camera_y, fx, fy, rx, ry = dashcam.pose(ego.x, ego.y, ego.heading)
+    relative = corners - (camera_x, camera_y)
+    depth, right = relative @ (fx, fy), relative @ (rx, ry)
+    in_front = depth > dashcam.near
+    u = np.clip(dashcam.cx + dashcam.focal * right / np.where(in_front, depth, 1.0), 0.0, dashcam.width)
+    widths = np.where(in_front.any(axis=1), np.where(in_front, u, -np.inf).max(axis=1)
+                      - np.where(in_front, u, np.inf).min(axis=1), 0.0)
+    return in_lidar, float(widths.max())
 
 
 class IntersectionLog(gym.Wrapper):
@@ -52,6 +77,8 @@ class IntersectionLog(gym.Wrapper):
     def __init__(self, env: gym.Env) -> None:
         super().__init__(env)
         self.episodes: list[list[Step]] = []
+        config = env.unwrapped.config
+        self.dashcam = Dashcam(config.obs_size, config.obs_size, config.camera_fov)
 
     def reset(self, **kwargs: Any):
         self.episodes.append([])
@@ -60,37 +87,26 @@ class IntersectionLog(gym.Wrapper):
     def step(self, action: Any):
         result = self.env.step(action)
         world = self.env.unwrapped
-        ego, poses = world._simulation.ego, world._simulation.traffic.poses
         distance, holders = next_intersection(world)
-        holder = None
-        if holders:
-            cos, sin = math.cos(ego.heading), math.sin(ego.heading)
-            offsets = [((poses[car, 0] - ego.x) * cos + (poses[car, 1] - ego.y) * sin,
-                        (poses[car, 1] - ego.y) * cos - (poses[car, 0] - ego.x) * sin) for car in holders]
-            holder = min(offsets, key=lambda offset: math.hypot(*offset))
-        self.episodes[-1].append(Step(float(ego.speed), distance, bool(holders), holder))
+        in_lidar, camera_px = holders_seen(world, holders, self.dashcam) if holders else (False, 0.0)
+        self.episodes[-1].append(Step(float(world._simulation.ego.speed), distance, bool(holders), in_lidar,
+                                      camera_px))
         return result
 
 
-def view_rows(traces: list[list[Step]], config: Any) -> list[dict[str, Any]]:
-    """Per bin of the ego's distance to a held intersection: the steps, and the share of them
-    whose nearest holding car is inside the LIDAR image's square and inside the dashcam's field
-    of view, with its median width in dashcam pixels there."""
-    half_fov = math.radians(config.camera_fov) / 2
-    focal = config.obs_size / 2 / math.tan(half_fov)  # [px] the dashcam's focal length
+def view_rows(traces: list[list[Step]]) -> list[dict[str, Any]]:
+    """Per bin of the ego's distance to a held intersection: the steps, the share of them where
+    the LIDAR square and the dashcam's view hold one of the cars that hold it, and the median
+    width in dashcam pixels of the widest one in view."""
     rows = []
     for low, high in VIEW_BINS:
-        holders = [step.holder for trace in traces for step in trace
-                   if step.holder is not None and step.distance is not None and low < step.distance <= high]
-        ahead_of_square = config.obs_range - config.d_behind
-        in_lidar = [-config.d_behind <= ahead <= ahead_of_square and abs(left) <= config.obs_range / 2
-                    for ahead, left in holders]
-        widths = [CAR_WIDTH * focal / ahead for ahead, left in holders
-                  if ahead > 0 and abs(math.atan2(left, ahead)) <= half_fov]
-        rows.append({"bin": (low, high), "steps": len(holders),
-                     "lidar": float(np.mean(in_lidar)) if holders else math.nan,
-                     "camera": len(widths) / len(holders) if holders else math.nan,
-                     "camera_px": float(np.median(widths)) if widths else math.nan})
+        steps = [step for trace in traces for step in trace
+                 if step.held and step.distance is not None and low < step.distance <= high]
+        widths = [step.camera_px for step in steps if step.camera_px > 0]
+        rows.append({"bin": (low, high), "steps": len(steps),
+                     "lidar": float(np.mean([step.in_lidar for step in steps])) if steps else float("nan"),
+                     "camera": len(widths) / len(steps) if steps else float("nan"),
+                     "camera_px": float(np.median(widths)) if widths else float("nan")})
     return rows
 
 
@@ -153,13 +169,13 @@ def main() -> None:
           "a car took it")
 
     config = env.unwrapped.config
-    print(f"\nThe nearest car holding the intersection ahead: in the LIDAR image ({config.obs_range:g} m square, "
+    print(f"\nThe cars holding the intersection ahead: in the LIDAR image ({config.obs_range:g} m square, "
           f"{config.obs_range - config.d_behind:g} m of it ahead) and in the dashcam's {config.camera_fov:g}° view "
           f"({config.obs_size} px wide)\n")
     print("| distance to the intersection (m) | steps | inside the LIDAR square | inside the dashcam's view "
-          "| its width in the dashcam (px, median) |")
+          "| the widest one's width in the dashcam (px, median) |")
     print("| --- | ---: | ---: | ---: | ---: |")
-    for row in view_rows(env.episodes, config):
+    for row in view_rows(env.episodes):
         low, high = row["bin"]
         print(f"| {low:g}–{high:g} | {row['steps']} | {row['lidar']:.2f} | {row['camera']:.2f} "
               f"| {row['camera_px']:.1f} |")
