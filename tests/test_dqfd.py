@@ -52,6 +52,22 @@ def small_model(vec_env: DummyVecEnv, **kwargs) -> DQfD:
                 target_update_interval=100, seed=0, policy_kwargs=dict(net_arch=[16]), **kwargs)
 
 
+@pytest.mark.parametrize(("n_envs", "gradient_steps"), [(1, 1), (2, 1), (2, -1)])
+def test_pretraining_copies_the_target_network_as_often_in_gradient_steps_as_learning_does(monkeypatch, n_envs,
+                                                                                           gradient_steps):
+    import stable_baselines3.dqn.dqn as sb3_dqn
+
+    copied_at = set()  # VecEnv steps at which learn() copied the target network
+    copy = sb3_dqn.polyak_update
+    monkeypatch.setattr(sb3_dqn, "polyak_update", lambda *args: (copied_at.add(model._n_calls), copy(*args)))
+    model = DQfD("MultiInputPolicy", DummyVecEnv([lambda: SmallDictEnv(length=10)] * n_envs), buffer_size=500,
+                 learning_starts=0, batch_size=4, train_freq=4, gradient_steps=gradient_steps,
+                 target_update_interval=40, seed=0, policy_kwargs=dict(net_arch=[8]))
+    model.learn(400)
+    assert len(copied_at) == 10  # every 40 // n_envs of 400 // n_envs VecEnv steps
+    assert model._n_updates / len(copied_at) == model.target_copy_every()
+
+
 @pytest.mark.parametrize("margin_weight", [1.0, 0.0])
 def test_pretraining_on_a_teacher_that_picks_the_worse_action_makes_the_greedy_policy_imitate_it(margin_weight):
     # TD learning alone values the teacher's action (reward 0) below the other (never seen):

@@ -28,9 +28,21 @@ def test_it_brakes_for_a_busy_intersection_it_could_still_stop_before(monkeypatc
     monkeypatch.setattr("sb3_cv_rl.envs.driving.rules_driver.next_intersection", lambda world: (10.0, []))
     assert driver.predict(moving)[0] // 3 == 1  # free: hold the approach speed, 5 m/s
     assert RulesDriver(env, intersections=False).predict(moving)[0] // 3 == 2  # up to 7.5 m/s
-    monkeypatch.undo()
-    distance, holders = next_intersection(env.unwrapped)
-    assert distance is None or all(0 <= car < env.unwrapped._simulation.traffic.count for car in holders)
+
+
+def test_next_intersection_names_the_cars_that_hold_it():
+    env = gym.make("sb3_cv_rl/Driving-v0", observations=["state"])
+    obs, _ = env.reset(seed=0)
+    world, driver = env.unwrapped, RulesDriver(env)
+    while next_intersection(world)[0] is None or next_intersection(world)[0] <= 0:
+        obs, *_ = env.step(driver.predict(obs)[0])
+    route, network, traffic = world._route, world._simulation.network, world._simulation.traffic
+    position = route.position_at(world._progress)
+    connector = next(lane for lane in route.lanes[position:] if network.is_connector[lane])
+    traffic.reserved[0], traffic.lane[0] = connector, route.lanes[position]  # car 0 holds the ego's connector
+    assert 0 in next_intersection(world)[1]
+    traffic.reserved[0] = -1  # and now holds none, on a road lane
+    assert 0 not in next_intersection(world)[1]
 
 
 def test_it_refuses_an_env_it_cannot_drive():

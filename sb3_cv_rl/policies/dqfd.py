@@ -90,6 +90,15 @@ class DQfD(DoubleDQN):
         td_loss = F.smooth_l1_loss(th.gather(q_values, dim=1, index=actions), self.td_targets(batch))
         return td_loss + self.margin_weight * large_margin_loss(q_values[-n_demo:], actions[-n_demo:], self.margin)
 
+    def target_copy_every(self) -> int:
+        """Gradient steps between two copies of the target network while ``learn`` trains: SB3
+        copies every ``target_update_interval // n_envs`` VecEnv steps, and trains
+        ``gradient_steps`` (-1: one per transition) every ``train_freq`` VecEnv steps."""
+        train_every = self.train_freq.frequency if isinstance(self.train_freq, TrainFreq) else 1
+        per_train = self.gradient_steps if self.gradient_steps >= 0 else train_every * self.n_envs
+        copy_every = max(self.target_update_interval // self.n_envs, 1)  # VecEnv steps
+        return max(1, round(copy_every * per_train / max(1, train_every)))
+
     def pretrain(self, gradient_steps: int, batch_size: int | None = None) -> None:
         """Gradient steps on the demonstrations alone, the target network copied as often (in
         gradient steps) as training copies it; call before ``learn``.
@@ -99,8 +108,7 @@ class DQfD(DoubleDQN):
         if self.demo_buffer is None or self.demo_buffer.size() == 0:
             raise ValueError("pretrain needs demonstrations: fill DQfD.demo_buffer first")
         batch_size = batch_size or self.batch_size
-        train_every = self.train_freq.frequency if isinstance(self.train_freq, TrainFreq) else 1
-        frequency = max(1, self.target_update_interval // max(1, train_every))
+        frequency = self.target_copy_every()
         if not hasattr(self, "_logger"):  # learn() sets one up; the train step records to it
             self._logger = configure(None, [])
         self._pretraining = True

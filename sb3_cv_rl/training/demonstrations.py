@@ -86,7 +86,7 @@ def parse_demonstrations(value: Any) -> Demonstrations | None:
 
 
 def build_teacher(name: str, env: Any) -> Any:
-    """``TEACHERS[name]`` built on ``env``'s unwrapped env.
+    """The teacher ``name`` (the class that ``TEACHERS[name]()`` gives) built on ``env``.
 
     :raises UsageError: the teacher cannot drive this env.
     """

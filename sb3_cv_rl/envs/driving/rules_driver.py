@@ -34,8 +34,8 @@ def next_intersection(world: Any) -> tuple[float | None, list[int]]:
         if not network.is_connector[lane]:
             continue
         conflicts = network.conflicts[lane] | {lane}
-        holders = [car for car, (held, car_lane) in enumerate(zip(traffic.reserved.tolist(), traffic.lane.tolist(),
-                                                                  strict=True))
+        cars = enumerate(zip(traffic.reserved.tolist(), traffic.lane.tolist(), strict=True))
+        holders = [car for car, (held, car_lane) in cars
                    if held in conflicts or (network.is_connector[car_lane] and car_lane in conflicts)]
         return route.lane_offsets[index] - progress, holders
     return None, []
