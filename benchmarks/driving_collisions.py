@@ -18,7 +18,6 @@ are those of driving_agent.py's evaluation: 20 seeded 10,000 + seed.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -29,7 +28,7 @@ from timing import Parser, positive_int
 
 from sb3_cv_rl.envs.driving.env import DrivingEnv
 from sb3_cv_rl.envs.driving.geometry import box_corners
-from sb3_cv_rl.envs.driving.rendering import Dashcam
+from sb3_cv_rl.envs.driving.rendering import Dashcam, EgoWindow
 from sb3_cv_rl.envs.driving.rules_driver import RulesDriver, next_intersection
 from sb3_cv_rl.envs.driving.vehicles import CAR_LENGTH, CAR_WIDTH
 from sb3_cv_rl.errors import UsageError
@@ -57,10 +56,10 @@ def holders_seen(world: DrivingEnv, holders: list[int], dashcam: Dashcam) -> tup
     config, ego = world.config, world._simulation.ego
     poses = world._simulation.traffic.poses[holders]
     corners = box_corners(poses[:, 0], poses[:, 1], poses[:, 2], CAR_LENGTH, CAR_WIDTH)  # (N, 4, 2)
-    cos, sin, offsets = math.cos(ego.heading), math.sin(ego.heading), corners - (ego.x, ego.y)
-    ahead, lateral = offsets @ (cos, sin), offsets @ (-sin, cos)  # [m] ahead of and left of the ego
-    in_lidar = bool(np.any((ahead >= -config.d_behind) & (ahead <= config.obs_range - config.d_behind)
-                           & (np.abs(lateral) <= config.obs_range / 2)))
+    window = EgoWindow(ego.x, ego.y, ego.heading, config.obs_range, config.d_behind, config.obs_size)
+    offsets = corners - (ego.x, ego.y)
+    ahead, right = offsets @ window.forward, offsets @ window.right  # [m] in the LIDAR image's frame
+    in_lidar = bool(np.any((ahead >= -config.d_behind) & (ahead <= window.ahead) & (np.abs(right) <= window.half)))
     camera_x, camera_y, fx, fy, rx, ry = dashcam.pose(ego.x, ego.y, ego.heading)
     relative = corners - (camera_x, camera_y)
     depth, right = relative @ (fx, fy), relative @ (rx, ry)
