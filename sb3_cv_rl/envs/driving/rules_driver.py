@@ -3,26 +3,43 @@ state. It is no agent one could deploy (it knows where every traffic car is goin
 reference a learner is measured against and the teacher whose drives a learner may start from
 (``train.py``'s ``demonstrations``, :class:`~sb3_cv_rl.policies.DQfD`).
 
-It steers on the lane error, holds 7.5 m/s, slows to 5 m/s within 25 m of an intersection, and
-brakes for the car ahead in its lane and for an intersection that a traffic car holds or drives
-through while the ego could still stop before it.
+It steers on the lane error and holds 7.9 m/s, just under the speed where the reward's
+``r_fast`` starts. Within 40 m of an intersection it looks at the crossing traffic: the
+intersection is contested when a traffic car holds a conflicting connector, or will ask for one
+before the ego could be on its own (traffic gives way to an ego already on a connector). For a
+contested intersection it slows to 5 m/s and stops before it, or, if it can no longer stop and
+no car holds one yet, accelerates to get onto its connector first. It brakes for the car ahead
+in its lane.
 """
 
 from __future__ import annotations
 
-from typing import Any
+import math
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
 
-CRUISE_SPEED, APPROACH_SPEED, APPROACH_DISTANCE = 7.5, 5.0, 25.0  # [m/s], [m/s], [m]
+from sb3_cv_rl.envs.driving.vehicles import reservation_distance
+
+CRUISE_SPEED, APPROACH_SPEED = 7.9, 5.0  # [m/s]
+LOOK_AHEAD = 40.0  # [m] before an intersection, where the driver starts to watch its traffic
+SAFETY_MARGIN = 1.0  # [s] the ego should be on its connector this long before a crossing car asks
+STOP_MARGIN = 3.0  # [m] the driver brakes this much before it would have to
 
 
-def next_intersection(world: Any) -> tuple[float | None, list[int]]:
-    """The route's next connector lane (an intersection's lane) within 3 lanes of the ego:
-    its distance along the route (<= 0 while the ego is on it; None if there is none) and the
-    traffic cars (indices) that hold (have reserved) or drive a connector that conflicts with
-    it; none: the intersection is free.
+class Intersection(NamedTuple):
+    """The route's next intersection, as :func:`next_intersection` finds it."""
+
+    distance: float  # [m] along the route to its connector lane; <= 0 while the ego is on it
+    lane: int  # the route's connector lane through it
+    holders: list[int]  # traffic cars (indices) that hold or drive a conflicting connector
+
+
+def next_intersection(world: Any) -> Intersection | None:
+    """The route's next connector lane (an intersection's lane) within 3 lanes of the ego, and
+    the traffic cars that hold (have reserved) or drive a connector that conflicts with it
+    (none: the intersection is free); None if there is no connector that close.
 
     :param world: the driving env (``env.unwrapped``).
     """
@@ -37,8 +54,28 @@ def next_intersection(world: Any) -> tuple[float | None, list[int]]:
         cars = enumerate(zip(traffic.reserved.tolist(), traffic.lane.tolist(), strict=True))
         holders = [car for car, (held, car_lane) in cars
                    if held in conflicts or (network.is_connector[car_lane] and car_lane in conflicts)]
-        return route.lane_offsets[index] - progress, holders
-    return None, []
+        return Intersection(route.lane_offsets[index] - progress, lane, holders)
+    return None
+
+
+def seconds_until_crossing_traffic_asks(world: Any, lane: int) -> float:
+    """Seconds until the first traffic car bound for a connector that conflicts with ``lane``
+    asks for it, at its present speed (0: it is asking now; inf: no such car on its way). Cars
+    that already hold one are :func:`next_intersection`'s holders; cars on the lane the ego
+    comes by are behind it and do not count.
+
+    :param world: the driving env (``env.unwrapped``).
+    :param lane: a connector lane of the ego's route.
+    """
+    network, traffic = world._simulation.network, world._simulation.traffic
+    conflicts, own_entry = network.conflicts[lane] | {lane}, network.connector_entries[lane]
+    soonest = math.inf
+    for car_lane, s, speed, held, bound in zip(traffic.lane.tolist(), traffic.s.tolist(), traffic.speed.tolist(),
+                                               traffic.reserved.tolist(), traffic.next_lane.tolist(), strict=True):
+        if network.is_road_lane[car_lane] and car_lane != own_entry and held < 0 and bound in conflicts:
+            to_ask = network.lane_length_list[car_lane] - s - reservation_distance(speed)
+            soonest = min(soonest, max(to_ask, 0.0) / max(speed, 0.5))
+    return soonest
 
 
 class RulesDriver:
@@ -59,26 +96,32 @@ class RulesDriver:
             raise ValueError(f"RulesDriver drives sb3_cv_rl/Driving-v0 with its 3 x 3 discrete actions "
                              f"(brake, hold, accelerate x left, straight, right), got {env}")
         self.world = world
-        self.n_steer = len(world.config.discrete_steer)
+        self.n_steer = len(config.discrete_steer)
+        self.braking, self.acceleration = -config.discrete_acc[0], config.discrete_acc[2]  # [m/s^2]
         self.intersections = intersections
 
-    def _intersection_ahead(self, speed: float) -> tuple[float | None, bool]:
-        """Distance to the next intersection ahead, and whether it is busy close enough to
-        matter (braking at 1 m/s^2 from ``speed``); (None, False) inside one or with none near."""
-        distance, holders = next_intersection(self.world)
-        if distance is None or distance <= 0:
-            return None, False
-        return distance, bool(holders) and distance < speed * speed / 2 + 3
+    def target_speed(self, speed: float) -> tuple[float, bool]:
+        """The speed to hold for the intersection ahead, and whether to brake for it now."""
+        ahead = next_intersection(self.world) if self.intersections else None
+        if ahead is None or not 0 < ahead.distance < LOOK_AHEAD:
+            return CRUISE_SPEED, False
+        # the time to reach the connector, accelerating
+        reach = (math.sqrt(speed * speed + 2 * self.acceleration * ahead.distance) - speed) / self.acceleration
+        if not ahead.holders and seconds_until_crossing_traffic_asks(self.world, ahead.lane) >= reach + SAFETY_MARGIN:
+            return CRUISE_SPEED, False
+        stopping = speed * speed / (2 * self.braking)
+        if ahead.holders or ahead.distance > stopping:
+            return APPROACH_SPEED, ahead.distance < stopping + STOP_MARGIN
+        return math.inf, False  # too late to stop and no car holds it yet: be on the connector first
 
     def predict(self, obs: dict[str, np.ndarray], state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[int, None]:
         lateral, minus_delta_yaw, speed, vehicle_front = (float(v) for v in np.asarray(obs["state"]).ravel()[-4:])
         steer_command = 1.5 * minus_delta_yaw - 0.5 * lateral  # positive steers right
         steer = 2 if steer_command > 0.1 else (0 if steer_command < -0.1 else 1)  # of (-0.3, 0, 0.3)
-        distance, busy = self._intersection_ahead(speed) if self.intersections else (None, False)
-        target = APPROACH_SPEED if distance is not None and distance < APPROACH_DISTANCE else CRUISE_SPEED
-        if vehicle_front > 0.5 or busy or speed > target + 0.1:
-            accelerate = 0  # of (-1, 0, 1) m/s^2
+        target, stop = self.target_speed(speed)
+        if vehicle_front > 0.5 or stop or speed > target + 0.1:
+            accelerate = 0  # of (brake, hold, accelerate)
         else:
             accelerate = 1 if speed > target - 0.2 else 2
         return accelerate * self.n_steer + steer, None

@@ -209,8 +209,7 @@ class Traffic:
         taken: set[int] | None = None
         for i in range(self.count):
             if on_road[lanes[i]] and reserved[i] < 0 and ahead.first_in_lane[i]:
-                v = speeds[i]  # it asks in time to stop comfortably, and at 12 m at least
-                if ahead.remaining[i] < max(12.0, v * v * (0.5 / IDM_COMFORT_BRAKING) + 8.0):
+                if ahead.remaining[i] < reservation_distance(speeds[i]):
                     if taken is None:
                         taken = {held for held in reserved if held >= 0} | held_by_others
                     wanted = next_lanes[i]
@@ -268,6 +267,12 @@ class Traffic:
     def corners(self) -> np.ndarray:
         """(N, 4, 2) outline corners of the cars."""
         return box_corners(self.poses[:, 0], self.poses[:, 1], self.poses[:, 2], CAR_LENGTH, CAR_WIDTH)
+
+
+def reservation_distance(speed: float) -> float:
+    """How far before the end of its lane [m] a car at ``speed`` [m/s] asks for its next
+    connector: in time to stop comfortably at the stop line, and 12 m before it at least."""
+    return max(12.0, speed * speed * (0.5 / IDM_COMFORT_BRAKING) + 8.0)
 
 
 def idm_acceleration(speeds: list[float], desired: list[float], gaps: list[float],
