@@ -4,9 +4,9 @@ evaluation seeds for
   random      random actions (no training)
   rules       a hand-written driver that reads the simulator's state (no training, not an
               agent one could deploy: the upper reference): steers on the lane error, holds
-              7.5 m/s, 5 m/s within 25 m of an intersection, and brakes for the car ahead
-              and for an intersection that a car holds or crosses
-  cruise      the rules driver without its intersection rules: it keeps its lane at 7.5 m/s and
+              7.9 m/s, and slows and stops only for an intersection that a crossing car holds
+              or will ask for before the ego is on it; brakes for the car ahead
+  cruise      the rules driver without its intersection rules: it keeps its lane at 7.9 m/s and
               brakes only for the car ahead in its lane (what the learned agents are seen doing)
   state       DQN on the state vector alone (observations=[state], MultiSensorExtractor's MLP)
   combined    DQN with SB3's stock CombinedExtractor (NatureCNN per image, state flattened)

@@ -2,10 +2,11 @@
 the evaluation episodes, with the ego's speed, whether it was inside the intersection, and how
 long before the hit the intersection had been held by a traffic car, and whether braking then
 (1 m/s², the book's hardest) could have stopped the ego before the intersection. Then, over
-every step within 25 m of an intersection that a car holds, whether one of the cars that hold
-it is inside the LIDAR image's square and inside the dashcam's view, and how many dashcam
-pixels wide: what the sensors could show of a held intersection (buildings that may hide a car
-are not taken into account).
+every step within 40 m of an intersection that a car holds, whether the cars that hold it show
+in the LIDAR image and in the dashcam image, and in how many dashcam pixels: each image is
+rendered again with those cars taken out, so buildings and the sensors' reach hide them as they
+do in the observation. And the same for the crossing cars that hold nothing yet but will ask
+before the ego could be on its connector, the other cars the rules driver slows for.
 
 The driver is a run folder written by train.py (its best model, on the env its config.yaml
 names), or ``rules`` / ``cruise`` (``sb3_cv_rl.envs.driving.rules_driver.RulesDriver``, with and without
@@ -27,10 +28,8 @@ from driving_agent import ENV_ID, EVAL_EPISODES
 from timing import Parser, positive_int
 
 from sb3_cv_rl.envs.driving.env import DrivingEnv
-from sb3_cv_rl.envs.driving.geometry import box_corners
-from sb3_cv_rl.envs.driving.rendering import Dashcam, EgoWindow
-from sb3_cv_rl.envs.driving.rules_driver import RulesDriver, next_intersection
-from sb3_cv_rl.envs.driving.vehicles import CAR_LENGTH, CAR_WIDTH
+from sb3_cv_rl.envs.driving.rules_driver import RulesDriver, contesting_cars, next_intersection
+from sb3_cv_rl.envs.driving.sensors import CameraSensor, LidarSensor, Scene
 from sb3_cv_rl.errors import UsageError
 from sb3_cv_rl.training.env_factory import make_env
 from sb3_cv_rl.training.evaluation import evaluate
@@ -38,36 +37,43 @@ from sb3_cv_rl.training.loading import load_model, read_run_config
 from sb3_cv_rl.training.trainer import EVAL_SEED_OFFSET
 
 BRAKING = 1.0  # [m/s^2] the book's action -1
-VIEW_BINS = ((0.0, 8.0), (8.0, 16.0), (16.0, 25.0))  # [m] the ego's distance to the held intersection
+FAR_AWAY = 10_000.0  # [m] where a car taken out of a scene goes
+VIEW_BINS = ((0.0, 8.0), (8.0, 16.0), (16.0, 25.0), (25.0, 40.0))  # [m] the ego's distance to the intersection
+
+
+class Seen(NamedTuple):
+    """What the sensors show of a set of traffic cars: how many pixels of each image they
+    change (the image with them beside the image with them taken out of the scene), so that
+    buildings, other cars and the sensors' reach hide them as they do in the observation."""
+
+    lidar_px: int
+    camera_px: int
 
 
 class Step(NamedTuple):
     speed: float  # [m/s] the ego's
     distance: float | None  # [m] to the route's next intersection, <= 0 inside it, None: none near
-    held: bool  # a traffic car holds or drives a conflicting lane of it
-    in_lidar: bool  # one of those cars has a corner inside the LIDAR image's square
-    camera_px: float  # the widest of them in the dashcam image [px]; 0: none in its view
+    held: Seen | None  # the traffic cars that hold or drive a conflicting lane of it; None: none
+    coming: Seen | None  # the crossing cars that will ask for one before the ego could be on its
+    # connector (the rules driver slows for them), none holding one yet; None: none
 
 
-def holders_seen(world: DrivingEnv, holders: list[int], dashcam: Dashcam) -> tuple[bool, float]:
-    """Whether any of the traffic cars ``holders`` has a corner inside the LIDAR image's square,
-    and the width in dashcam pixels of the widest one in the dashcam's view (0: none), by the
-    dashcam's own pinhole geometry; buildings that may hide a car are not taken into account."""
-    config, ego = world.config, world._simulation.ego
-    poses = world._simulation.traffic.poses[holders]
-    corners = box_corners(poses[:, 0], poses[:, 1], poses[:, 2], CAR_LENGTH, CAR_WIDTH)  # (N, 4, 2)
-    window = EgoWindow(ego.x, ego.y, ego.heading, config.obs_range, config.d_behind, config.obs_size)
-    offsets = corners - (ego.x, ego.y)
-    ahead, right = offsets @ window.forward, offsets @ window.right  # [m] in the LIDAR image's frame
-    in_lidar = bool(np.any((ahead >= -config.d_behind) & (ahead <= window.ahead) & (np.abs(right) <= window.half)))
-    camera_x, camera_y, fx, fy, rx, ry = dashcam.pose(ego.x, ego.y, ego.heading)
-    relative = corners - (camera_x, camera_y)
-    depth, right = relative @ (fx, fy), relative @ (rx, ry)
-    in_front = depth > dashcam.near
-    u = np.clip(dashcam.cx + dashcam.focal * right / np.where(in_front, depth, 1.0), 0.0, dashcam.width)
-    widths = np.where(in_front.any(axis=1), np.where(in_front, u, -np.inf).max(axis=1)
-                      - np.where(in_front, u, np.inf).min(axis=1), 0.0)
-    return in_lidar, float(widths.max())
+class Sensors:
+    """The env's LIDAR image and dashcam, to render a scene with and without some cars."""
+
+    def __init__(self, world: DrivingEnv) -> None:
+        self.world = world
+        self.lidar, self.camera = LidarSensor(world.config), CameraSensor(world.config)
+
+    def seen(self, cars: list[int]) -> Seen:
+        """The pixels of the LIDAR and dashcam images that the traffic cars ``cars`` change."""
+        scene = self.world._make_scene()
+        moved = scene.vehicle_corners.copy()
+        moved[cars] += FAR_AWAY
+        without = Scene(scene.config, scene.world, scene.raster, scene.ego, [*list(scene.vehicle_history)[:-1], moved],
+                        scene.walker_xy, scene.route, scene.progress, scene.state, scene.walls)
+        return Seen(*(int(np.any(sensor.observe(scene) != sensor.observe(without), axis=2).sum())
+                      for sensor in (self.lidar, self.camera)))
 
 
 class IntersectionLog(gym.Wrapper):
@@ -76,8 +82,7 @@ class IntersectionLog(gym.Wrapper):
     def __init__(self, env: gym.Env) -> None:
         super().__init__(env)
         self.episodes: list[list[Step]] = []
-        config = env.unwrapped.config
-        self.dashcam = Dashcam(config.obs_size, config.obs_size, config.camera_fov)
+        self.sensors = Sensors(env.unwrapped)
 
     def reset(self, **kwargs: Any):
         self.episodes.append([])
@@ -86,26 +91,31 @@ class IntersectionLog(gym.Wrapper):
     def step(self, action: Any):
         result = self.env.step(action)
         world = self.env.unwrapped
-        distance, holders = next_intersection(world)
-        in_lidar, camera_px = holders_seen(world, holders, self.dashcam) if holders else (False, 0.0)
-        self.episodes[-1].append(Step(float(world._simulation.ego.speed), distance, bool(holders), in_lidar,
-                                      camera_px))
+        ahead, speed = next_intersection(world), float(world._simulation.ego.speed)
+        if ahead is None:
+            self.episodes[-1].append(Step(speed, None, None, None))
+            return result
+        coming = contesting_cars(world, ahead, speed, world.config.discrete_acc[-1])[len(ahead.holders):]
+        self.episodes[-1].append(Step(speed, ahead.distance,
+                                      self.sensors.seen(ahead.holders) if ahead.holders else None,
+                                      self.sensors.seen(coming) if coming else None))
         return result
 
 
-def view_rows(traces: list[list[Step]]) -> list[dict[str, Any]]:
-    """Per bin of the ego's distance to a held intersection: the steps, the share of them where
-    the LIDAR square and the dashcam's view hold one of the cars that hold it, and the median
-    width in dashcam pixels of the widest one in view."""
+def view_rows(traces: list[list[Step]], field: str) -> list[dict[str, Any]]:
+    """Per bin of the ego's distance to the intersection, over the steps where it has cars of
+    ``field`` (``held`` or ``coming``): the steps, the share of them where those cars show in
+    the LIDAR image and in the dashcam image, and the median of the dashcam pixels they change
+    where they show."""
     rows = []
     for low, high in VIEW_BINS:
-        steps = [step for trace in traces for step in trace
-                 if step.held and step.distance is not None and low < step.distance <= high]
-        widths = [step.camera_px for step in steps if step.camera_px > 0]
+        steps = [seen for trace in traces for step in trace if (seen := getattr(step, field)) is not None
+                 and step.distance is not None and low < step.distance <= high]
+        pixels = [seen.camera_px for seen in steps if seen.camera_px > 0]
         rows.append({"bin": (low, high), "steps": len(steps),
-                     "lidar": float(np.mean([step.in_lidar for step in steps])) if steps else float("nan"),
-                     "camera": len(widths) / len(steps) if steps else float("nan"),
-                     "camera_px": float(np.median(widths)) if widths else float("nan")})
+                     "lidar": float(np.mean([seen.lidar_px > 0 for seen in steps])) if steps else float("nan"),
+                     "camera": len(pixels) / len(steps) if steps else float("nan"),
+                     "camera_px": float(np.median(pixels)) if pixels else float("nan")})
     return rows
 
 
@@ -113,7 +123,7 @@ def collision_row(trace: list[Step], dt: float) -> dict[str, Any]:
     """What the last steps (``dt`` seconds each) of an episode that ended hitting a car say about the hit."""
     speed, distance = trace[-1].speed, trace[-1].distance
     held = 0  # steps the intersection had been held, counted back from the hit
-    while held < len(trace) and trace[-1 - held].held:
+    while held < len(trace) and trace[-1 - held].held is not None:
         held += 1
     row: dict[str, Any] = {"speed": speed, "inside": distance is not None and distance <= 0,
                            "held_s": held * dt}
@@ -168,16 +178,20 @@ def main() -> None:
           "a car took it")
 
     config = env.unwrapped.config
-    print(f"\nThe cars holding the intersection ahead: in the LIDAR image ({config.obs_range:g} m square, "
-          f"{config.obs_range - config.d_behind:g} m of it ahead) and in the dashcam's {config.camera_fov:g}° view "
-          f"({config.obs_size} px wide)\n")
-    print("| distance to the intersection (m) | steps | inside the LIDAR square | inside the dashcam's view "
-          "| the widest one's width in the dashcam (px, median) |")
-    print("| --- | ---: | ---: | ---: | ---: |")
-    for row in view_rows(env.episodes):
-        low, high = row["bin"]
-        print(f"| {low:g}–{high:g} | {row['steps']} | {row['lidar']:.2f} | {row['camera']:.2f} "
-              f"| {row['camera_px']:.1f} |")
+    sensors = (f"what they change of the LIDAR image ({config.obs_range:g} m square, "
+               f"{config.obs_range - config.d_behind:g} m of it ahead) and of the dashcam's ({config.camera_fov:g}°, "
+               f"{config.obs_size} x {config.obs_size} px)")
+    for field, cars in (("held", "The cars holding the intersection ahead"),
+                        ("coming", "The crossing cars that will ask for it before the ego could be on it, none "
+                                   "holding one yet (the rules driver slows for them)")):
+        print(f"\n{cars}: {sensors}\n")
+        print("| distance to the intersection (m) | steps | they show in the LIDAR image | in the dashcam image "
+              "| dashcam pixels they change (median, where they show) |")
+        print("| --- | ---: | ---: | ---: | ---: |")
+        for row in view_rows(env.episodes, field):
+            low, high = row["bin"]
+            print(f"| {low:g}–{high:g} | {row['steps']} | {row['lidar']:.2f} | {row['camera']:.2f} "
+                  f"| {row['camera_px']:.1f} |")
 
 
 if __name__ == "__main__":

@@ -1,14 +1,23 @@
-"""The rules driver, the driving world's teacher: it drives its route, waits for busy
-intersections, and refuses envs it cannot drive."""
+"""The rules driver, the driving world's teacher: it drives its route, slows and stops for
+contested intersections only, and refuses envs it cannot drive."""
 
 from __future__ import annotations
+
+import math
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import sb3_cv_rl  # noqa: F401
-from sb3_cv_rl.envs.driving.rules_driver import RulesDriver, next_intersection
+from sb3_cv_rl.envs.driving import rules_driver
+from sb3_cv_rl.envs.driving.rules_driver import (
+    Intersection,
+    RulesDriver,
+    crossing_traffic,
+    next_intersection,
+)
+from sb3_cv_rl.envs.driving.vehicles import reservation_distance
 from sb3_cv_rl.training.evaluation import evaluate
 
 
@@ -18,31 +27,66 @@ def test_the_rules_driver_drives_most_of_its_route_where_random_actions_do_not()
     assert result.summary()["route_completion"] > 0.6  # random actions: about 0.03
 
 
-def test_it_brakes_for_a_busy_intersection_it_could_still_stop_before(monkeypatch):
+def test_it_slows_and_stops_only_for_a_contested_intersection(monkeypatch):
     env = gym.make("sb3_cv_rl/Driving-v0", observations=["state"])
     env.reset(seed=0)
     driver = RulesDriver(env)
     moving = {"state": np.array([0.0, 0.0, 5.0, 0.0], np.float32)}  # in the lane centre at 5 m/s
-    monkeypatch.setattr("sb3_cv_rl.envs.driving.rules_driver.next_intersection", lambda world: (10.0, [0]))
-    assert driver.predict(moving)[0] // 3 == 0  # brake: 10 m ahead, stopping takes 12.5 m + 3
-    monkeypatch.setattr("sb3_cv_rl.envs.driving.rules_driver.next_intersection", lambda world: (10.0, []))
-    assert driver.predict(moving)[0] // 3 == 1  # free: hold the approach speed, 5 m/s
-    assert RulesDriver(env, intersections=False).predict(moving)[0] // 3 == 2  # up to 7.5 m/s
+
+    def ahead(distance, holders, asks_in):
+        monkeypatch.setattr(rules_driver, "next_intersection", lambda world: Intersection(distance, 0, holders))
+        monkeypatch.setattr(rules_driver, "crossing_traffic", lambda world, lane: {1: asks_in})
+        return driver.predict(moving)[0] // 3  # 0 brake, 1 hold, 2 accelerate
+
+    assert ahead(10.0, [], math.inf) == 2  # free: on to the cruise speed
+    assert ahead(10.0, [0], math.inf) == 0  # held, 10 m ahead; stopping takes 12.5 m (+ 3)
+    assert ahead(30.0, [0], math.inf) == 1  # held, far enough: hold the approach speed, 5 m/s
+    assert ahead(30.0, [], 2.0) == 1  # a crossing car asks before the ego (4.4 s) could be on it
+    assert ahead(30.0, [], 4.8) == 1  # the ego would be on it 4.2 s from now: within the 1 s margin
+    assert ahead(30.0, [], 6.0) == 2  # ... or only after the ego is on it, plus the margin
+    assert ahead(14.0, [], 0.0) == 0  # it asks now, and the ego can still stop: brake
+    assert ahead(10.0, [], 0.0) == 2  # too late to stop, nobody holds it yet: go first
+    assert ahead(50.0, [0], 0.0) == 2  # too far to matter yet
+    assert RulesDriver(env, intersections=False).predict(moving)[0] // 3 == 2  # up to 7.9 m/s
+
+
+def _ego_before_an_intersection(**kwargs):
+    env = gym.make("sb3_cv_rl/Driving-v0", observations=["state"], **kwargs)
+    obs, _ = env.reset(seed=0)
+    world, driver = env.unwrapped, RulesDriver(env)
+    conflicts = world._simulation.network.conflicts  # an intersection that other lanes cross
+    while (ahead := next_intersection(world)) is None or ahead.distance <= 0 or not conflicts[ahead.lane]:
+        obs, *_ = env.step(driver.predict(obs)[0])
+    return world
 
 
 def test_next_intersection_names_the_cars_that_hold_it():
-    env = gym.make("sb3_cv_rl/Driving-v0", observations=["state"])
-    obs, _ = env.reset(seed=0)
-    world, driver = env.unwrapped, RulesDriver(env)
-    while next_intersection(world)[0] is None or next_intersection(world)[0] <= 0:
-        obs, *_ = env.step(driver.predict(obs)[0])
-    route, network, traffic = world._route, world._simulation.network, world._simulation.traffic
-    position = route.position_at(world._progress)
-    connector = next(lane for lane in route.lanes[position:] if network.is_connector[lane])
-    traffic.reserved[0], traffic.lane[0] = connector, route.lanes[position]  # car 0 holds the ego's connector
-    assert 0 in next_intersection(world)[1]
+    world = _ego_before_an_intersection()
+    route, traffic = world._route, world._simulation.traffic
+    connector = next_intersection(world).lane
+    traffic.reserved[0], traffic.lane[0] = connector, route.lanes[route.position_at(world._progress)]
+    assert 0 in next_intersection(world).holders  # car 0 holds the ego's connector
     traffic.reserved[0] = -1  # and now holds none, on a road lane
-    assert 0 not in next_intersection(world)[1]
+    assert 0 not in next_intersection(world).holders
+
+
+def test_the_crossing_traffic_asks_when_it_comes_within_its_reservation_distance():
+    world = _ego_before_an_intersection(number_of_vehicles=1)
+    network, traffic = world._simulation.network, world._simulation.traffic
+    connector = next_intersection(world).lane
+    own_entry = network.connector_entries[connector]
+    crossing = next(lane for lane in sorted(network.conflicts[connector])
+                    if network.connector_entries[lane] != own_entry)
+    entry = network.connector_entries[crossing]
+    traffic.lane[0], traffic.next_lane[0], traffic.reserved[0] = entry, crossing, -1
+    traffic.speed[0], traffic.s[0] = 8.0, network.lane_lengths[entry] - 40.0  # 40 m before its lane's end
+    assert crossing_traffic(world, connector) == {0: pytest.approx((40.0 - reservation_distance(8.0)) / 8.0)}
+    traffic.s[0] = network.lane_lengths[entry] - 5.0  # at its stop line
+    assert crossing_traffic(world, connector) == {0: 0.0}  # asking now
+    traffic.reserved[0] = crossing  # it holds its connector: a holder, no longer on its way
+    assert crossing_traffic(world, connector) == {}
+    traffic.reserved[0], traffic.lane[0], traffic.next_lane[0] = -1, own_entry, connector
+    assert crossing_traffic(world, connector) == {}  # behind the ego, on its lane
 
 
 def test_it_refuses_an_env_it_cannot_drive():

@@ -58,24 +58,32 @@ def next_intersection(world: Any) -> Intersection | None:
     return None
 
 
-def seconds_until_crossing_traffic_asks(world: Any, lane: int) -> float:
-    """Seconds until the first traffic car bound for a connector that conflicts with ``lane``
-    asks for it, at its present speed (0: it is asking now; inf: no such car on its way). Cars
-    that already hold one are :func:`next_intersection`'s holders; cars on the lane the ego
-    comes by are behind it and do not count.
+def crossing_traffic(world: Any, lane: int) -> dict[int, float]:
+    """The traffic cars bound for a connector that conflicts with ``lane`` and holding none yet,
+    each with the seconds until it asks for it, at its present speed (0: it is asking now). Cars
+    that hold one are :func:`next_intersection`'s holders; cars on the lane the ego comes by are
+    behind it and do not count.
 
     :param world: the driving env (``env.unwrapped``).
     :param lane: a connector lane of the ego's route.
     """
     network, traffic = world._simulation.network, world._simulation.traffic
     conflicts, own_entry = network.conflicts[lane] | {lane}, network.connector_entries[lane]
-    soonest = math.inf
-    for car_lane, s, speed, held, bound in zip(traffic.lane.tolist(), traffic.s.tolist(), traffic.speed.tolist(),
-                                               traffic.reserved.tolist(), traffic.next_lane.tolist(), strict=True):
-        if network.is_road_lane[car_lane] and car_lane != own_entry and held < 0 and bound in conflicts:
-            to_ask = network.lane_length_list[car_lane] - s - reservation_distance(speed)
-            soonest = min(soonest, max(to_ask, 0.0) / max(speed, 0.5))
-    return soonest
+    cars = zip(traffic.lane.tolist(), traffic.s.tolist(), traffic.speed.tolist(), traffic.reserved.tolist(),
+               traffic.next_lane.tolist(), strict=True)
+    return {car: max(network.lane_length_list[car_lane] - s - reservation_distance(speed), 0.0) / max(speed, 0.5)
+            for car, (car_lane, s, speed, held, bound) in enumerate(cars)
+            if network.is_road_lane[car_lane] and car_lane != own_entry and held < 0 and bound in conflicts}
+
+
+def contesting_cars(world: Any, ahead: Intersection, speed: float, acceleration: float) -> list[int]:
+    """The traffic cars that contest the intersection ``ahead`` of an ego at ``speed``: its
+    holders, and the crossing cars that will ask for a conflicting connector less than
+    ``SAFETY_MARGIN`` after the ego could be on its own, accelerating at ``acceleration``."""
+    distance = max(ahead.distance, 0.0)
+    reach = (math.sqrt(speed * speed + 2 * acceleration * distance) - speed) / acceleration  # [s]
+    coming = [car for car, asks_in in crossing_traffic(world, ahead.lane).items() if asks_in < reach + SAFETY_MARGIN]
+    return ahead.holders + coming
 
 
 class RulesDriver:
@@ -105,9 +113,7 @@ class RulesDriver:
         ahead = next_intersection(self.world) if self.intersections else None
         if ahead is None or not 0 < ahead.distance < LOOK_AHEAD:
             return CRUISE_SPEED, False
-        # the time to reach the connector, accelerating
-        reach = (math.sqrt(speed * speed + 2 * self.acceleration * ahead.distance) - speed) / self.acceleration
-        if not ahead.holders and seconds_until_crossing_traffic_asks(self.world, ahead.lane) >= reach + SAFETY_MARGIN:
+        if not contesting_cars(self.world, ahead, speed, self.acceleration):
             return CRUISE_SPEED, False
         stopping = speed * speed / (2 * self.braking)
         if ahead.holders or ahead.distance > stopping:
