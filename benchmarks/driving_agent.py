@@ -6,6 +6,9 @@ evaluation seeds for
               agent one could deploy: the upper reference): steers on the lane error, holds
               7.9 m/s, and slows and stops only for an intersection that a crossing car holds
               or will ask for before the ego is on it; brakes for the car ahead
+  rules-visible  the rules driver reacting only to the cars its observation shows (the LIDAR
+              or dashcam image changes without the car): what a driver that perceived the
+              images perfectly, with no memory, could reach
   cruise      the rules driver without its intersection rules: it keeps its lane at 7.9 m/s and
               brakes only for the car ahead in its lane (what the learned agents are seen doing)
   state       DQN on the state vector alone (observations=[state], MultiSensorExtractor's MLP)
@@ -52,6 +55,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from sensor_view import SensorView
 from timing import Parser
 
 from sb3_cv_rl.cli import _timesteps
@@ -84,14 +88,18 @@ AGENTS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
 #: dqfd on lidar-40m's LIDAR view: the teacher's drives teach slowing for a held intersection,
 #: the longer view shows the crossing cars that tell a held intersection from a free one.
 AGENTS["dqfd-lidar-40m"] = (AGENTS["lidar-40m"][0], AGENTS["dqfd"][1])
-NAMES = ["random", "rules", "cruise", *AGENTS]
+DRIVERS = ["random", "rules", "rules-visible", "cruise"]  # no training
+NAMES = [*DRIVERS, *AGENTS]
 
 def run_agent(name: str, seed: int, steps: int, output: Path) -> dict[str, Any]:
     """Train (unless random) and evaluate one agent; its summary, plus its run folder."""
-    if name in ("random", "rules", "cruise"):
+    if name in DRIVERS:
         env = gym.make(ENV_ID)
         env.action_space.seed(seed)
-        agent = RandomAgent(env.action_space) if name == "random" else RulesDriver(env, intersections=name == "rules")
+        agent: Any = RandomAgent(env.action_space)
+        if name != "random":
+            sees = SensorView(env.unwrapped).shows if name == "rules-visible" else None
+            agent = RulesDriver(env, intersections=name != "cruise", sees=sees)
         result = evaluate(agent, env, EVAL_EPISODES, seed=seed + EVAL_SEED_OFFSET)
         return {**result.summary(), "wall_time_s": None, "total_timesteps": 0, "run_dir": None}
     env_kwargs, hyperparams = AGENTS[name]

@@ -25,11 +25,10 @@ from typing import Any, NamedTuple
 import gymnasium as gym
 import numpy as np
 from driving_agent import ENV_ID, EVAL_EPISODES
+from sensor_view import Seen, SensorView
 from timing import Parser, positive_int
 
-from sb3_cv_rl.envs.driving.env import DrivingEnv
 from sb3_cv_rl.envs.driving.rules_driver import RulesDriver, contesting_cars, next_intersection
-from sb3_cv_rl.envs.driving.sensors import CameraSensor, LidarSensor, Scene
 from sb3_cv_rl.errors import UsageError
 from sb3_cv_rl.training.env_factory import make_env
 from sb3_cv_rl.training.evaluation import evaluate
@@ -37,17 +36,7 @@ from sb3_cv_rl.training.loading import load_model, read_run_config
 from sb3_cv_rl.training.trainer import EVAL_SEED_OFFSET
 
 BRAKING = 1.0  # [m/s^2] the book's action -1
-FAR_AWAY = 10_000.0  # [m] where a car taken out of a scene goes
 VIEW_BINS = ((0.0, 8.0), (8.0, 16.0), (16.0, 25.0), (25.0, 40.0))  # [m] the ego's distance to the intersection
-
-
-class Seen(NamedTuple):
-    """What the sensors show of a set of traffic cars: how many pixels of each image they
-    change (the image with them beside the image with them taken out of the scene), so that
-    buildings, other cars and the sensors' reach hide them as they do in the observation."""
-
-    lidar_px: int
-    camera_px: int
 
 
 class Step(NamedTuple):
@@ -58,31 +47,13 @@ class Step(NamedTuple):
     # connector (the rules driver slows for them), none holding one yet; None: none
 
 
-class Sensors:
-    """The env's LIDAR image and dashcam, to render a scene with and without some cars."""
-
-    def __init__(self, world: DrivingEnv) -> None:
-        self.world = world
-        self.lidar, self.camera = LidarSensor(world.config), CameraSensor(world.config)
-
-    def seen(self, cars: list[int]) -> Seen:
-        """The pixels of the LIDAR and dashcam images that the traffic cars ``cars`` change."""
-        scene = self.world._make_scene()
-        moved = scene.vehicle_corners.copy()
-        moved[cars] += FAR_AWAY
-        without = Scene(scene.config, scene.world, scene.raster, scene.ego, [*list(scene.vehicle_history)[:-1], moved],
-                        scene.walker_xy, scene.route, scene.progress, scene.state, scene.walls)
-        return Seen(*(int(np.any(sensor.observe(scene) != sensor.observe(without), axis=2).sum())
-                      for sensor in (self.lidar, self.camera)))
-
-
 class IntersectionLog(gym.Wrapper):
     """Records a :class:`Step` every step; one list per episode."""
 
     def __init__(self, env: gym.Env) -> None:
         super().__init__(env)
         self.episodes: list[list[Step]] = []
-        self.sensors = Sensors(env.unwrapped)
+        self.sensors = SensorView(env.unwrapped)
 
     def reset(self, **kwargs: Any):
         self.episodes.append([])

@@ -9,12 +9,13 @@ intersection is contested when a traffic car holds a conflicting connector, or w
 before the ego could be on its own (traffic gives way to an ego already on a connector). For a
 contested intersection it slows to 5 m/s and stops before it, or, if it can no longer stop and
 no car holds one yet, accelerates to get onto its connector first. It brakes for the car ahead
-in its lane.
+in its lane. ``sees=`` limits the cars it reacts to, e.g. to those its observation shows.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import gymnasium as gym
@@ -94,9 +95,11 @@ class RulesDriver:
     :param env: a ``sb3_cv_rl/Driving-v0`` env with discrete actions (wrappers allowed).
     :param intersections: False: ignore intersections (no slowing, no waiting), a lane keeper
         that brakes only for the car ahead in its lane.
+    :param sees: which traffic cars (by index) the driver may react to at an intersection,
+        e.g. only those its observation shows; None: all of them.
     """
 
-    def __init__(self, env: gym.Env, intersections: bool = True) -> None:
+    def __init__(self, env: gym.Env, intersections: bool = True, sees: Callable[[int], bool] | None = None) -> None:
         world: Any = env.unwrapped
         config: Any = getattr(world, "config", None)
         if not hasattr(world, "_simulation") or not getattr(config, "discrete", False) \
@@ -106,17 +109,20 @@ class RulesDriver:
         self.world = world
         self.n_steer = len(config.discrete_steer)
         self.braking, self.acceleration = -config.discrete_acc[0], config.discrete_acc[2]  # [m/s^2]
-        self.intersections = intersections
+        self.intersections, self.sees = intersections, sees
 
     def target_speed(self, speed: float) -> tuple[float, bool]:
         """The speed to hold for the intersection ahead, and whether to brake for it now."""
         ahead = next_intersection(self.world) if self.intersections else None
         if ahead is None or not 0 < ahead.distance < LOOK_AHEAD:
             return CRUISE_SPEED, False
-        if not contesting_cars(self.world, ahead, speed, self.acceleration):
+        cars = contesting_cars(self.world, ahead, speed, self.acceleration)
+        if self.sees is not None:
+            cars = [car for car in cars if self.sees(car)]
+        if not cars:
             return CRUISE_SPEED, False
         stopping = speed * speed / (2 * self.braking)
-        if ahead.holders or ahead.distance > stopping:
+        if set(cars) & set(ahead.holders) or ahead.distance > stopping:
             return APPROACH_SPEED, ahead.distance < stopping + STOP_MARGIN
         return math.inf, False  # too late to stop and no car holds it yet: be on the connector first
 
