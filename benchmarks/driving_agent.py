@@ -29,6 +29,8 @@ evaluation seeds for
               for a car in an intersection before reaching it
   dqfd-lidar-40m  dqfd on lidar-40m's LIDAR images: the crossing cars that tell a held
               intersection from a free one come into view before the car must brake for them
+  dqfd-visible-lidar-40m  dqfd-lidar-40m taught by rules-visible instead of rules: a
+              teacher whose actions follow from what the learner's images show
 
 Every DQN agent is train.py's preset for the env with only the named change, trained through
 ``train()`` (run folders under --output), then evaluated on 20 episodes seeded 10,000 + seed.
@@ -55,11 +57,10 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from sensor_view import SensorView
 from timing import Parser
 
 from sb3_cv_rl.cli import _timesteps
-from sb3_cv_rl.envs.driving.rules_driver import RulesDriver
+from sb3_cv_rl.envs.driving.rules_driver import RulesDriver, sighted_rules_driver
 from sb3_cv_rl.training.evaluation import RandomAgent, evaluate
 from sb3_cv_rl.training.plots import rolling_mean
 from sb3_cv_rl.training.trainer import EVAL_SEED_OFFSET, TrainSettings, train
@@ -88,6 +89,10 @@ AGENTS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
 #: dqfd on lidar-40m's LIDAR view: the teacher's drives teach slowing for a held intersection,
 #: the longer view shows the crossing cars that tell a held intersection from a free one.
 AGENTS["dqfd-lidar-40m"] = (AGENTS["lidar-40m"][0], AGENTS["dqfd"][1])
+#: dqfd-lidar-40m with the teacher that reacts only to the cars its observation shows: its
+#: actions follow from what the learner sees.
+AGENTS["dqfd-visible-lidar-40m"] = (AGENTS["lidar-40m"][0], {
+    **AGENTS["dqfd"][1], "demonstrations": {**AGENTS["dqfd"][1]["demonstrations"], "teacher": "rules-visible"}})
 DRIVERS = ["random", "rules", "rules-visible", "cruise"]  # no training
 NAMES = [*DRIVERS, *AGENTS]
 
@@ -97,9 +102,10 @@ def run_agent(name: str, seed: int, steps: int, output: Path) -> dict[str, Any]:
         env = gym.make(ENV_ID)
         env.action_space.seed(seed)
         agent: Any = RandomAgent(env.action_space)
-        if name != "random":
-            sees = SensorView(env.unwrapped).shows if name == "rules-visible" else None
-            agent = RulesDriver(env, intersections=name != "cruise", sees=sees)
+        if name == "rules-visible":
+            agent = sighted_rules_driver(env)
+        elif name != "random":
+            agent = RulesDriver(env, intersections=name == "rules")
         result = evaluate(agent, env, EVAL_EPISODES, seed=seed + EVAL_SEED_OFFSET)
         return {**result.summary(), "wall_time_s": None, "total_timesteps": 0, "run_dir": None}
     env_kwargs, hyperparams = AGENTS[name]

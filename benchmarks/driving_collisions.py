@@ -25,10 +25,10 @@ from typing import Any, NamedTuple
 import gymnasium as gym
 import numpy as np
 from driving_agent import ENV_ID, EVAL_EPISODES
-from sensor_view import Seen, SensorView
 from timing import Parser, positive_int
 
 from sb3_cv_rl.envs.driving.rules_driver import RulesDriver, contesting_cars, next_intersection
+from sb3_cv_rl.envs.driving.visibility import Seen, SensorView
 from sb3_cv_rl.errors import UsageError
 from sb3_cv_rl.training.env_factory import make_env
 from sb3_cv_rl.training.evaluation import evaluate

@@ -65,14 +65,24 @@ def _ego_before_an_intersection(**kwargs):
     return world
 
 
+def _crossing_connector(world, connector):
+    """A connector that crosses or merges with ``connector`` from another lane."""
+    network = world._simulation.network
+    return next(lane for lane in sorted(network.conflicts[connector])
+                if network.connector_entries[lane] != network.connector_entries[connector])
+
+
 def test_next_intersection_names_the_cars_that_hold_it():
     world = _ego_before_an_intersection()
-    route, traffic = world._route, world._simulation.traffic
+    network, traffic = world._simulation.network, world._simulation.traffic
     connector = next_intersection(world).lane
-    traffic.reserved[0], traffic.lane[0] = connector, route.lanes[route.position_at(world._progress)]
-    assert 0 in next_intersection(world).holders  # car 0 holds the ego's connector
+    crossing = _crossing_connector(world, connector)
+    traffic.reserved[0], traffic.lane[0] = crossing, network.connector_entries[crossing]
+    assert 0 in next_intersection(world).holders  # car 0 holds a connector that crosses the ego's
     traffic.reserved[0] = -1  # and now holds none, on a road lane
     assert 0 not in next_intersection(world).holders
+    traffic.lane[0], traffic.reserved[0] = network.connector_entries[connector], connector
+    assert 0 not in next_intersection(world).holders  # on the ego's lane, bound the same way: it follows
 
 
 def test_the_crossing_traffic_asks_when_it_comes_within_its_reservation_distance():
@@ -80,8 +90,7 @@ def test_the_crossing_traffic_asks_when_it_comes_within_its_reservation_distance
     network, traffic = world._simulation.network, world._simulation.traffic
     connector = next_intersection(world).lane
     own_entry = network.connector_entries[connector]
-    crossing = next(lane for lane in sorted(network.conflicts[connector])
-                    if network.connector_entries[lane] != own_entry)
+    crossing = _crossing_connector(world, connector)
     entry = network.connector_entries[crossing]
     traffic.lane[0], traffic.next_lane[0], traffic.reserved[0] = entry, crossing, -1
     traffic.speed[0], traffic.s[0] = 8.0, network.lane_lengths[entry] - 40.0  # 40 m before its lane's end

@@ -40,7 +40,8 @@ class Intersection(NamedTuple):
 def next_intersection(world: Any) -> Intersection | None:
     """The route's next connector lane (an intersection's lane) within 3 lanes of the ego, and
     the traffic cars that hold (have reserved) or drive a connector that conflicts with it
-    (none: the intersection is free); None if there is no connector that close.
+    (none: the intersection is free); None if there is no connector that close. Cars on the lane
+    the ego comes by are not holders: they follow the ego or drive ahead of it.
 
     :param world: the driving env (``env.unwrapped``).
     """
@@ -51,10 +52,10 @@ def next_intersection(world: Any) -> Intersection | None:
         lane = route.lanes[index]
         if not network.is_connector[lane]:
             continue
-        conflicts = network.conflicts[lane] | {lane}
+        conflicts, own_entry = network.conflicts[lane] | {lane}, network.connector_entries[lane]
         cars = enumerate(zip(traffic.reserved.tolist(), traffic.lane.tolist(), strict=True))
-        holders = [car for car, (held, car_lane) in cars
-                   if held in conflicts or (network.is_connector[car_lane] and car_lane in conflicts)]
+        holders = [car for car, (held, car_lane) in cars if car_lane != own_entry
+                   and (held in conflicts or (network.is_connector[car_lane] and car_lane in conflicts))]
         return Intersection(route.lane_offsets[index] - progress, lane, holders)
     return None
 
@@ -137,3 +138,14 @@ class RulesDriver:
         else:
             accelerate = 1 if speed > target - 0.2 else 2
         return accelerate * self.n_steer + steer, None
+
+
+def sighted_rules_driver(env: gym.Env) -> RulesDriver:
+    """The rules driver that reacts at intersections only to the traffic cars that the env's
+    LIDAR or dashcam image shows (:class:`~sb3_cv_rl.envs.driving.visibility.SensorView`): what
+    a driver with perfect perception of the observation's images, and no memory, can do."""
+    from sb3_cv_rl.envs.driving.visibility import SensorView
+
+    world: Any = env.unwrapped
+    return RulesDriver(env, sees=SensorView(world).shows)
+

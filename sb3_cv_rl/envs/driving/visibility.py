@@ -1,9 +1,9 @@
 """What the driving world's sensors show of some traffic cars: the LIDAR image and the dashcam
 image of the scene beside the same images with those cars taken out, so that buildings, other
-cars and the sensors' reach hide them as they do in the observation. For the benchmarks: the
-rules driver that reacts only to the cars its observation shows (``driving_agent.py``'s
-``rules-visible``), and what the sensors show of the cars at an intersection
-(``driving_collisions.py``).
+cars and the sensors' reach hide them as they do in the observation. The rules driver that
+reacts only to the cars its observation shows uses it
+(:func:`~sb3_cv_rl.envs.driving.rules_driver.sighted_rules_driver`), and so does
+``benchmarks/driving_collisions.py``.
 """
 
 from __future__ import annotations
@@ -26,7 +26,8 @@ class Seen(NamedTuple):
 
 
 class SensorView:
-    """The env's LIDAR image and dashcam, to render a scene with and without some cars."""
+    """The LIDAR image and the dashcam of a driving env (``env.unwrapped``), as its config
+    makes them, to render its scene with and without some cars."""
 
     def __init__(self, world: DrivingEnv) -> None:
         self.world = world
