@@ -148,4 +148,3 @@ def sighted_rules_driver(env: gym.Env) -> RulesDriver:
 
     world: Any = env.unwrapped
     return RulesDriver(env, sees=SensorView(world).shows)
-
