@@ -67,9 +67,10 @@ class IntersectionLog(gym.Wrapper):
             self.episodes[-1].append(Step(speed, None, None, None))
             return result
         coming = contesting_cars(world, ahead, speed, world.config.discrete_acc[-1])[len(ahead.holders):]
-        self.episodes[-1].append(Step(speed, ahead.distance,
-                                      self.sensors.seen(ahead.holders) if ahead.holders else None,
-                                      self.sensors.seen(coming) if coming else None))
+        groups = [cars for cars in (ahead.holders, coming) if cars]
+        seen = iter(self.sensors.seen_each(groups))  # one rendering of the scene as it is for both
+        self.episodes[-1].append(Step(speed, ahead.distance, next(seen) if ahead.holders else None,
+                                      next(seen) if coming else None))
         return result
 
 

@@ -48,7 +48,7 @@ def test_it_slows_and_stops_only_for_a_contested_intersection(monkeypatch):
     assert ahead(10.0, [], 0.0) == 2  # too late to stop, nobody holds it yet: go first
     assert ahead(50.0, [0], 0.0) == 2  # too far to matter yet
     assert RulesDriver(env, intersections=False).predict(moving)[0] // 3 == 2  # up to 7.9 m/s
-    driver = RulesDriver(env, sees=lambda car: car != 0)  # it cannot see car 0
+    driver = RulesDriver(env, sees=lambda cars: [car for car in cars if car != 0])  # it cannot see car 0
     assert ahead(10.0, [0], math.inf) == 2  # held by car 0: on, as if free
     assert ahead(10.0, [0, 2], math.inf) == 0  # held by car 2 as well: brake
     assert ahead(14.0, [], 0.0) == 0  # crossing car 1 asks now: brake

@@ -33,8 +33,9 @@ def test_a_car_just_ahead_shows_in_both_images_and_a_far_one_in_neither():
     view = SensorView(_ego_with_car_ahead(10.0).unwrapped)
     near = view.seen([0])
     assert near.lidar_px > 0 and near.camera_px > 0
-    assert view.shows(0)
-    assert view.seen([1]) == (0, 0) and not view.shows(1)  # 5 km away
+    assert view.seen([1]) == (0, 0)  # 5 km away
+    assert view.shown([0, 1]) == [0]
+    assert view.seen_each([[0], [1]]) == [near, (0, 0)]
 
 
 def test_a_car_behind_the_ego_is_out_of_the_dashcam():
@@ -45,4 +46,4 @@ def test_a_car_behind_the_ego_is_out_of_the_dashcam():
 def test_the_rules_visible_teacher_reacts_only_to_the_cars_its_images_show():
     teacher = build_teacher("rules-visible", _ego_with_car_ahead(10.0))
     assert isinstance(teacher, RulesDriver)
-    assert teacher.sees is not None and teacher.sees(0) and not teacher.sees(1)
+    assert teacher.sees is not None and teacher.sees([0, 1]) == [0]

@@ -96,11 +96,12 @@ class RulesDriver:
     :param env: a ``sb3_cv_rl/Driving-v0`` env with discrete actions (wrappers allowed).
     :param intersections: False: ignore intersections (no slowing, no waiting), a lane keeper
         that brakes only for the car ahead in its lane.
-    :param sees: which traffic cars (by index) the driver may react to at an intersection,
-        e.g. only those its observation shows; None: all of them.
+    :param sees: of the traffic cars (indices) that contest an intersection, those the driver
+        may react to, e.g. only those its observation shows; None: all of them.
     """
 
-    def __init__(self, env: gym.Env, intersections: bool = True, sees: Callable[[int], bool] | None = None) -> None:
+    def __init__(self, env: gym.Env, intersections: bool = True,
+                 sees: Callable[[list[int]], list[int]] | None = None) -> None:
         world: Any = env.unwrapped
         config: Any = getattr(world, "config", None)
         if not hasattr(world, "_simulation") or not getattr(config, "discrete", False) \
@@ -118,8 +119,8 @@ class RulesDriver:
         if ahead is None or not 0 < ahead.distance < LOOK_AHEAD:
             return CRUISE_SPEED, False
         cars = contesting_cars(self.world, ahead, speed, self.acceleration)
-        if self.sees is not None:
-            cars = [car for car in cars if self.sees(car)]
+        if self.sees is not None and cars:
+            cars = self.sees(cars)
         if not cars:
             return CRUISE_SPEED, False
         stopping = speed * speed / (2 * self.braking)
@@ -147,4 +148,4 @@ def sighted_rules_driver(env: gym.Env) -> RulesDriver:
     from sb3_cv_rl.envs.driving.visibility import SensorView
 
     world: Any = env.unwrapped
-    return RulesDriver(env, sees=SensorView(world).shows)
+    return RulesDriver(env, sees=SensorView(world).shown)

@@ -33,16 +33,27 @@ class SensorView:
         self.world = world
         self.lidar, self.camera = LidarSensor(world.config), CameraSensor(world.config)
 
+    def seen_each(self, groups: list[list[int]]) -> list[Seen]:
+        """The pixels of the LIDAR and dashcam images that each group of traffic cars changes:
+        the scene is rendered once as it is and once without each group."""
+        scene = self.world._make_scene()
+        sensors = (self.lidar, self.camera)
+        images = [sensor.observe(scene) for sensor in sensors]
+        history = list(scene.vehicle_history)[:-1]
+        seen = []
+        for cars in groups:
+            moved = scene.vehicle_corners.copy()
+            moved[cars] += FAR_AWAY
+            without = Scene(scene.config, scene.world, scene.raster, scene.ego, [*history, moved],
+                            scene.walker_xy, scene.route, scene.progress, scene.state, scene.walls)
+            seen.append(Seen(*(int(np.any(image != sensor.observe(without), axis=2).sum())
+                               for sensor, image in zip(sensors, images, strict=True))))
+        return seen
+
     def seen(self, cars: list[int]) -> Seen:
         """The pixels of the LIDAR and dashcam images that the traffic cars ``cars`` change."""
-        scene = self.world._make_scene()
-        moved = scene.vehicle_corners.copy()
-        moved[cars] += FAR_AWAY
-        without = Scene(scene.config, scene.world, scene.raster, scene.ego, [*list(scene.vehicle_history)[:-1], moved],
-                        scene.walker_xy, scene.route, scene.progress, scene.state, scene.walls)
-        return Seen(*(int(np.any(sensor.observe(scene) != sensor.observe(without), axis=2).sum())
-                      for sensor in (self.lidar, self.camera)))
+        return self.seen_each([cars])[0]
 
-    def shows(self, car: int) -> bool:
-        """Whether the LIDAR or the dashcam image shows traffic car ``car``."""
-        return sum(self.seen([car])) > 0
+    def shown(self, cars: list[int]) -> list[int]:
+        """The traffic cars of ``cars`` that the LIDAR or the dashcam image shows."""
+        return [car for car, seen in zip(cars, self.seen_each([[car] for car in cars]), strict=True) if sum(seen)]
