@@ -152,10 +152,11 @@ def test_a_full_disk_mid_run_is_one_line_and_leaves_no_half_written_folder(capsy
     assert not any((tmp_path / "out").rglob("*.partial"))
 
 
-def test_demonstrations_by_a_teacher_that_cannot_drive_the_env_are_refused(capsys, tmp_path):
+@pytest.mark.parametrize("teacher", ["rules", "rules-visible"])
+def test_demonstrations_by_a_teacher_that_cannot_drive_the_env_are_refused(capsys, tmp_path, teacher):
     check_usage_error(capsys, tmp_path, TRAIN + ["--env", "CartPole-v1", "--output", str(tmp_path / "out"),
-                                                 "--hyperparams", "demonstrations={teacher: rules, steps: 100}"],
-                      "demonstrations.teacher='rules'", "RulesDriver drives sb3_cv_rl/Driving-v0")
+                                                 "--hyperparams", f"demonstrations={{teacher: {teacher}, steps: 100}}"],
+                      f"demonstrations.teacher='{teacher}'", "RulesDriver drives sb3_cv_rl/Driving-v0")
 
 
 def test_bad_demonstrations_are_refused_before_anything_is_written(capsys, tmp_path):

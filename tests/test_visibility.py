@@ -5,9 +5,10 @@ from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
+import pytest
 
 import sb3_cv_rl  # noqa: F401
-from sb3_cv_rl.envs.driving.rules_driver import RulesDriver
+from sb3_cv_rl.envs.driving.rules_driver import RulesDriver, sighted_rules_driver
 from sb3_cv_rl.envs.driving.visibility import SensorView
 from sb3_cv_rl.training.demonstrations import build_teacher
 
@@ -47,3 +48,8 @@ def test_the_rules_visible_teacher_reacts_only_to_the_cars_its_images_show():
     teacher = build_teacher("rules-visible", _ego_with_car_ahead(10.0))
     assert isinstance(teacher, RulesDriver)
     assert teacher.sees is not None and teacher.sees([0, 1]) == [0]
+
+
+def test_the_rules_visible_teacher_refuses_an_env_it_cannot_drive():
+    with pytest.raises(ValueError, match="RulesDriver drives sb3_cv_rl/Driving-v0"):
+        sighted_rules_driver(gym.make("CartPole-v1"))

@@ -147,5 +147,6 @@ def sighted_rules_driver(env: gym.Env) -> RulesDriver:
     a driver with perfect perception of the observation's images, and no memory, can do."""
     from sb3_cv_rl.envs.driving.visibility import SensorView
 
-    world: Any = env.unwrapped
-    return RulesDriver(env, sees=SensorView(world).shown)
+    driver = RulesDriver(env)  # refuses an env it cannot drive before the sensors are built
+    driver.sees = SensorView(driver.world).shown
+    return driver
