@@ -81,6 +81,34 @@ def test_periodic_evaluations_keep_the_best_model_and_the_final_evaluation_plays
     assert replay.summary()["mean_return"] == summary["mean_return"]
 
 
+@pytest.mark.parametrize("learning_rate, kept", [(0.003, "best model"), (0.001, "last model")])
+def test_the_model_choice_keeps_the_better_of_best_and_last_model_on_fresh_episodes(tmp_path, learning_rate, kept):
+    from stable_baselines3 import DQN
+
+    from sb3_cv_rl.training.env_factory import make_env
+    from sb3_cv_rl.training.evaluation import evaluate
+    from sb3_cv_rl.training.trainer import CHOICE_SEED_OFFSET, EVAL_SEED_OFFSET
+
+    # learning rates chosen so that one run keeps each model (CartPole, seed 0)
+    summary = train(TrainSettings(env_id="CartPole-v1", timesteps=3500, eval_episodes=3, output=str(tmp_path),
+                                  progress=False, hyperparams={"eval_every": 1000, "eval_every_episodes": 2,
+                                                               "choice_episodes": 3, "learning_starts": 200,
+                                                               "learning_rate": learning_rate}))
+    choice = summary["model_choice"]
+    best, last = choice["best_model"], choice["last_model"]
+    periodic_best = max(summary["best_model_history"], key=lambda h: h["mean_return"])
+    assert best["timesteps"] == periodic_best["timesteps"] != last["timesteps"] == summary["total_timesteps"]
+    assert best["eval_episodes"] == last["eval_episodes"] == 3 and choice["seed"] == CHOICE_SEED_OFFSET
+    assert choice["kept"] == kept == ("last model" if last["mean_return"] > best["mean_return"] else "best model")
+    assert summary["best_model_step"] == choice["best_model" if kept == "best model" else "last_model"]["timesteps"]
+    run_dir = tmp_path / "CartPole-v1" / summary["run_dir"].split("/")[-1]
+    kept_model = DQN.load(run_dir / "best_model.zip")
+    replay = evaluate(kept_model, make_env("CartPole-v1"), 3, seed=CHOICE_SEED_OFFSET).summary()
+    assert replay["mean_return"] == choice["best_model" if kept == "best model" else "last_model"]["mean_return"]
+    final = evaluate(kept_model, make_env("CartPole-v1"), 3, seed=EVAL_SEED_OFFSET).summary()
+    assert final["mean_return"] == summary["mean_return"]  # the final evaluation plays the kept model
+
+
 def test_the_learner_sees_scaled_rewards_and_the_log_the_envs_own():
     import numpy as np
 

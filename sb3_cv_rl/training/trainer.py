@@ -50,6 +50,9 @@ WRITE_ERRORS = {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPE
 EVAL_SEED_OFFSET = 10_000
 #: The periodic evaluations that pick the best model play episodes apart from both.
 BEST_MODEL_SEED_OFFSET = 20_000
+#: The choice between the best and the last model plays episodes apart from all three
+#: (the demonstrations take 30,000).
+CHOICE_SEED_OFFSET = 40_000
 
 
 @dataclass
@@ -138,6 +141,40 @@ def final_evaluation(model: Any, settings: TrainSettings, episodes: int, summary
         eval_env.close()
 
 
+def pick_model(best: Any, last: Any, env: Any, episodes: int, seed: int) -> dict[str, Any]:
+    """Play the best and the last model on the same ``episodes`` deterministic episodes from
+    ``seed`` and pick the one with the higher mean return (the best model on a tie): both
+    models' figures and ``kept`` ("best model" or "last model")."""
+    figures = {name: evaluate(model, env, episodes, seed=seed).summary()
+               for name, model in (("best_model", best), ("last_model", last))}
+    kept = "last model" if figures["last_model"]["mean_return"] > figures["best_model"]["mean_return"] else "best model"
+    return {"episodes": episodes, "seed": seed, **figures, "kept": kept}
+
+
+def choose_kept_model(model: Any, best_path: Path, best_step: int, settings: TrainSettings,
+                      episodes: int) -> dict[str, Any]:
+    """:func:`pick_model` between the best model (at ``best_path``, kept at ``best_step``) and
+    the last one, on episodes seeded ``seed + CHOICE_SEED_OFFSET``; the last model replaces
+    the best one at ``best_path`` where it plays better.
+
+    The best model won one of many noisy periodic evaluations, so its figures there flatter
+    it; on fresh episodes both models are judged alike. ``KeyboardInterrupt`` passes through
+    with ``best_path`` unchanged.
+    """
+    env = make_env(settings.env_id, settings.env_kwargs)
+    try:
+        choice = pick_model(load_model(best_path, device=settings.device), model, env, episodes,
+                            settings.seed + CHOICE_SEED_OFFSET)
+    finally:
+        env.close()
+    choice["best_model"]["timesteps"], choice["last_model"]["timesteps"] = best_step, int(model.num_timesteps)
+    if choice["kept"] == "last model":
+        algorithms.save_sb3_model(model, best_path)
+    print(f"model choice on {episodes} episodes: best model ({best_step} steps) {figures_text(choice['best_model'])}; "
+          f"last model {figures_text(choice['last_model'])}; keeping the {choice['kept']}", file=sys.stderr, flush=True)
+    return choice
+
+
 def summary_line(summary: dict[str, Any]) -> str:
     """The one-line summary ``train.py`` prints last."""
     parts = [f"{summary['env_id']} {summary['algo']} seed {summary['seed']}:"]
@@ -203,7 +240,8 @@ def recorded_preset(config: dict[str, Any]) -> Preset:
                   config.get("policy"), float(config.get("reward_scale", 1.0)), bool(config.get("double_q", False)),
                   int(config.get("eval_every", 0)), int(config.get("eval_every_episodes", 10)),
                   dict(config.get("hyperparams") or {}), checkpoint_every=int(config.get("checkpoint_every", 0)),
-                  demonstrations=parse_demonstrations(config.get("demonstrations")))
+                  demonstrations=parse_demonstrations(config.get("demonstrations")),
+                  choice_episodes=int(config.get("choice_episodes", 0)))
 
 
 def plan_run(settings: TrainSettings, recorded: dict[str, Any] | None = None) -> RunPlan:
@@ -262,6 +300,7 @@ def run_config(plan: RunPlan) -> dict[str, Any]:
         "double_q": preset.double_q,
         "eval_every": preset.eval_every,
         "eval_every_episodes": preset.eval_every_episodes,
+        "choice_episodes": preset.choice_episodes,
         "checkpoint_every": plan.checkpoint_every,
         "demonstrations": asdict(preset.demonstrations) if preset.demonstrations is not None else None,
         "torch_threads": plan.threads,
@@ -368,6 +407,17 @@ def save_and_evaluate(plan: RunPlan, model: Any, folder: runs.RunFolder, log: Ep
         keep_best.env.close()
         summary["best_model_history"] = keep_best.history
         if keep_best.best_step is not None:
+            last_step = int(model.num_timesteps)
+            if plan.preset.choice_episodes and not interrupted and keep_best.best_step != last_step:
+                try:
+                    summary["model_choice"] = choose_kept_model(
+                        model, folder.file(algorithms.BEST_MODEL_FILE), keep_best.best_step, settings,
+                        plan.preset.choice_episodes)
+                except KeyboardInterrupt:
+                    interrupted = summary["interrupted"] = True
+                    print("\ninterrupted: model choice and evaluation skipped", file=sys.stderr)
+                if summary.get("model_choice", {}).get("kept") == "last model":
+                    keep_best.best_step = last_step
             # the final evaluation plays the best model, on episodes it was not chosen on
             summary["evaluated_model"] = algorithms.BEST_MODEL_FILE
             summary["best_model_step"] = keep_best.best_step

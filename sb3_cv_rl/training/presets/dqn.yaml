@@ -9,6 +9,9 @@
 #   eval_every     every this many steps, play eval_every_episodes deterministic episodes and
 #                  keep the best model as best_model.zip (0: off); the final evaluation then
 #                  plays best_model.zip
+#   choice_episodes with eval_every: after the last step, play best_model.zip and the last
+#                  model on this many more episodes, apart from all others, and keep the one
+#                  with the higher mean return as best_model.zip (0: off)
 #   checkpoint_every  write a checkpoint (model, replay buffer, progress) every this many
 #                  steps, and at least every 10 minutes, for train.py --resume (0: time only)
 #   demonstrations a teacher drives first and DQN learns from its drives too (DQfD, Double-DQN
@@ -26,6 +29,7 @@ default:
   double_q: false
   eval_every: 0
   eval_every_episodes: 10
+  choice_episodes: 0
   checkpoint_every: 25000
   demonstrations: null
   learning_rate: 0.0001
