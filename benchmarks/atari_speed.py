@@ -13,7 +13,10 @@ Three tables, each figure the median of ``--repeats`` runs taken round-robin:
    preset (80×80 book frames, Double-DQN targets, 3-step returns, 100,000 transitions), the same
    with 1-step targets and each frame stored once (``optimize_memory_usage``), and rl-zoo3's
    Atari DQN settings (84×84 AtariWrapper frames, ``VecFrameStack(4)``, plain DQN). All start
-   learning after 1,000 steps here, so that the timing covers learning.
+   learning after 1,000 steps here, so that the timing covers learning;
+4. one gradient step alone, in milliseconds, for our preset, the same with plain DQN targets
+   and rl-zoo3's settings, and the hours that the preset's 250,000 gradient steps take at that
+   rate: the floor under a 1,000,000-step run, before any acting.
 
     python benchmarks/atari_speed.py             # 4 to 8 minutes, by the day
     python benchmarks/atari_speed.py --quick     # a rough look
@@ -119,37 +122,61 @@ def ale_alone(n_envs: int, seed: int):
     return native_atari_vec_env("ALE/Pong-v5", n_envs=n_envs, seed=seed).vector_env
 
 
+def dqn_model(which: str, seed: int):
+    """A DQN learner with our preset ("ours"; "ours 1-step": 1-step targets, frames stored once;
+    "ours plain": plain DQN targets) or rl-zoo3's Atari settings ("zoo"), learning after 1,000
+    steps."""
+    from stable_baselines3 import DQN
+
+    from sb3_cv_rl.policies import DoubleDQN
+    from sb3_cv_rl.training import algorithms
+    from sb3_cv_rl.training.presets import resolve_preset
+
+    if which.startswith("ours"):
+        env = gym.make("sb3_cv_rl/Pong-v0")
+        overrides = {"ours 1-step": {"n_steps": 1, "optimize_memory_usage": True},
+                     "ours plain": {"double_q": False}}.get(which, {})
+        preset = resolve_preset("dqn", "sb3_cv_rl/Pong-v0", overrides, algorithms.learner_keys("dqn"))
+        kwargs = algorithms.dqn_kwargs(preset.learner_kwargs, env.observation_space)
+        kwargs.update(learning_starts=1000)
+        return (DoubleDQN if preset.double_q else DQN)("CnnPolicy", env, seed=seed, device="cpu", **kwargs)
+    # rl-zoo3's hyperparams/dqn.yml, atari: buffer 10k, lr 1e-4, batch 32, train every
+    # 4, target every 1,000, exploration 0.1 to 0.01, no optimize_memory_usage
+    return DQN("CnnPolicy", sb3_atari_vec_env(1, seed), buffer_size=10_000, learning_rate=1e-4, batch_size=32,
+               learning_starts=1000, target_update_interval=1000, train_freq=4, gradient_steps=1,
+               exploration_fraction=0.1, exploration_final_eps=0.01, optimize_memory_usage=False,
+               seed=seed, device="cpu")
+
+
 def dqn_training(which: str) -> Callable[[int], float]:
     """Env steps/s of ``learn`` once learning has started, with our preset or rl-zoo3's."""
 
     def run(seed: int) -> float:
-        from stable_baselines3 import DQN
-
-        from sb3_cv_rl.policies import DoubleDQN
-        from sb3_cv_rl.training import algorithms
-        from sb3_cv_rl.training.presets import resolve_preset
-
-        if which in ("ours", "ours 1-step"):
-            env = gym.make("sb3_cv_rl/Pong-v0")
-            overrides = {"n_steps": 1, "optimize_memory_usage": True} if which == "ours 1-step" else {}
-            preset = resolve_preset("dqn", "sb3_cv_rl/Pong-v0", overrides, algorithms.learner_keys("dqn"))
-            kwargs = algorithms.dqn_kwargs(preset.learner_kwargs, env.observation_space)
-            kwargs.update(learning_starts=1000)
-            model = (DoubleDQN if preset.double_q else DQN)("CnnPolicy", env, seed=seed, device="cpu", **kwargs)
-        else:
-            # rl-zoo3's hyperparams/dqn.yml, atari: buffer 10k, lr 1e-4, batch 32, train every
-            # 4, target every 1,000, exploration 0.1 to 0.01, no optimize_memory_usage
-            env = sb3_atari_vec_env(1, seed)
-            model = DQN("CnnPolicy", env, buffer_size=10_000, learning_rate=1e-4, batch_size=32,
-                        learning_starts=1000, target_update_interval=1000, train_freq=4, gradient_steps=1,
-                        exploration_fraction=0.1, exploration_final_eps=0.01, optimize_memory_usage=False,
-                        seed=seed, device="cpu")
+        model = dqn_model(which, seed)
         model.learn(1000)  # fill to learning_starts
         start = time.perf_counter()
         model.learn(args.train_steps, reset_num_timesteps=False)
         elapsed = time.perf_counter() - start
         model.env.close()
         return args.train_steps / elapsed
+
+    return run
+
+
+def gradient_step(which: str) -> Callable[[int], float]:
+    """Milliseconds of one gradient step (a batch of 32 sampled, targets, loss, backward,
+    Adam) alone, with no acting or storing: the part of learning that only fewer or cheaper
+    gradient steps shorten."""
+
+    def run(seed: int) -> float:
+        model = dqn_model(which, seed)
+        model.learn(1100)  # past learning_starts, so the optimiser has run
+        steps = max(args.train_steps // 4, 10)
+        start = time.perf_counter()
+        model.train(gradient_steps=steps, batch_size=model.batch_size)
+        elapsed = time.perf_counter() - start
+        model.env.close()
+        return 1000 * elapsed / steps
 
     return run
 
@@ -192,3 +219,11 @@ table("3. DQN learning, env steps/s (one gradient step of batch 32 every 4 steps
        ("the same with 1-step targets, frames stored once", f"{training['ours 1-step']:.1f}",
         f"{training['ours 1-step'] / training['zoo']:.2f}x"),
        ("rl-zoo3 Atari DQN (84x84 AtariWrapper)", f"{training['zoo']:.1f}", "1.00x")])
+
+steps = medians({which: gradient_step(which) for which in ("ours", "ours plain", "zoo")})
+GRADIENT_STEPS = 250_000  # the preset's 1,000,000 env steps, one gradient step every 4
+table(f"4. One gradient step alone (batch 32), and {GRADIENT_STEPS:,} of them: the preset's 1,000,000 env steps",
+      ("settings", "ms", f"hours for {GRADIENT_STEPS:,}"),
+      [(label, f"{steps[which]:.1f}", f"{steps[which] * GRADIENT_STEPS / 3.6e6:.2f}") for which, label in
+       (("ours", "our Pong-v0 preset (80x80, Double DQN)"), ("ours plain", "the same with plain DQN targets"),
+        ("zoo", "rl-zoo3 Atari DQN (84x84, plain DQN)"))])
