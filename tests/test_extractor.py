@@ -80,6 +80,17 @@ def test_per_key_cnns_widths_and_keys():
     assert isinstance(extractor.branches["first"].body[-2], nn.AdaptiveAvgPool2d)
 
 
+def test_pooling_passes_an_input_of_its_size_through_and_pools_a_larger_one():
+    from sb3_cv_rl.policies.cnn import PoolTo
+
+    pool = PoolTo(6)
+    small = torch.rand(2, 32, 6, 6)
+    assert pool(small) is small  # no kernel runs for it
+    large = torch.rand(2, 32, 14, 14)
+    torch.testing.assert_close(pool(large), nn.AdaptiveAvgPool2d(6)(large))
+    assert pool(large).shape == (2, 32, 6, 6)
+
+
 class TinyCNN(nn.Module):
     def __init__(self, n_input_channels: int) -> None:
         super().__init__()

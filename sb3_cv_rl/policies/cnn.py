@@ -9,7 +9,24 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import torch
 from torch import nn
+
+
+class PoolTo(nn.AdaptiveAvgPool2d):
+    """``AdaptiveAvgPool2d(size)`` that passes an input already ``size`` x ``size`` through
+    unchanged. Averaging each cell on its own gives the same values, but torch's adaptive
+    pooling kernel takes its general path for it: at 64 pixels the small branch's
+    convolutions end at 6 x 6, where pooling them cost about a tenth of a driving gradient step."""
+
+    def __init__(self, size: int) -> None:
+        super().__init__(size)
+        self.size = size
+
+    def forward(self, input: torch.Tensor) -> torch.Tensor:
+        if input.shape[-2:] == (self.size, self.size):
+            return input
+        return super().forward(input)
 
 
 def nature_cnn(n_input_channels: int) -> nn.Module:
@@ -37,7 +54,7 @@ def book_cnn(n_input_channels: int) -> nn.Module:
         nn.ReLU(),
         nn.Conv2d(64, 128, kernel_size=3, stride=1),
         nn.ReLU(),
-        nn.AdaptiveAvgPool2d(4),
+        PoolTo(4),
         nn.Flatten(),
     )
 
@@ -51,7 +68,7 @@ def small_cnn(n_input_channels: int) -> nn.Module:
         nn.ReLU(),
         nn.Conv2d(16, 32, kernel_size=4, stride=2),
         nn.ReLU(),
-        nn.AdaptiveAvgPool2d(6),
+        PoolTo(6),
         nn.Flatten(),
     )
 
