@@ -66,11 +66,14 @@ CartPole-v1:
     net_arch: [256, 256]
 
 # The driving world: camera and LIDAR images through MultiSensorExtractor's small CNNs, the
-# state vector through an MLP, Double-DQN targets at a learning rate of 1e-4, and the best of
-# periodic 10-episode evaluations kept (plain DQN at 3e-4 peaked at 85k steps and then fell
-# apart; Double DQN with 3e-4 falling linearly to 0 ended lower, see docs). gym-carla's reward is about 8 a step and -200 for
-# a collision; reward_scale 0.01 keeps the Q-values near 10 for Huber's loss. 24.6 KB a
-# transition stored once (LeanDictReplayBuffer): 100,000 transitions take 2.5 GB.
+# state vector through an MLP, Double-DQN targets at a learning rate of 1e-4 (plain DQN at 3e-4
+# peaked at 85k steps and then fell apart; Double DQN with 3e-4 falling linearly to 0 ended
+# lower, see docs). The best of the periodic 10-episode evaluations is kept, or the last model
+# where it drives better on 20 fresh episodes after the last step: in all three runs checked,
+# the last model drove better on the evaluation episodes than the best one chosen on 10.
+# gym-carla's reward is about 8 a step and -200 for a collision; reward_scale 0.01 keeps the
+# Q-values near 10 for Huber's loss. 24.6 KB a transition stored once (LeanDictReplayBuffer):
+# 100,000 transitions take 2.5 GB.
 sb3_cv_rl/Driving-v0:
   n_timesteps: 200000
   eval_episodes: 20
@@ -79,6 +82,7 @@ sb3_cv_rl/Driving-v0:
   double_q: true
   eval_every: 10000
   eval_every_episodes: 10
+  choice_episodes: 20
   checkpoint_every: 20000
   learning_rate: 0.0001
   buffer_size: 100000
