@@ -69,8 +69,8 @@ CartPole-v1:
 # state vector through an MLP, Double-DQN targets at a learning rate of 1e-4 (plain DQN at 3e-4
 # peaked at 85k steps and then fell apart; Double DQN with 3e-4 falling linearly to 0 ended
 # lower, see docs). The best of the periodic 10-episode evaluations is kept, or the last model
-# where it drives better on 20 fresh episodes after the last step: in all three runs checked,
-# the last model drove better on the evaluation episodes than the best one chosen on 10.
+# where it drives better on 20 fresh episodes after the last step (benchmarks/model_choice.py:
+# over 8 finished runs the kept model drove as well as the best one in 7 and better in 1).
 # gym-carla's reward is about 8 a step and -200 for a collision; reward_scale 0.01 keeps the
 # Q-values near 10 for Huber's loss. 24.6 KB a transition stored once (LeanDictReplayBuffer):
 # 100,000 transitions take 2.5 GB.
