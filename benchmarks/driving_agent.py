@@ -71,13 +71,12 @@ EVAL_EPISODES = 20
 #: Each DQN agent: (env kwargs, --hyperparams overrides of train.py's preset).
 AGENTS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "state": ({"observations": ["state"]}, {}),
-    "combined": ({}, {"policy_kwargs": {"features_extractor_class": "CombinedExtractor", "net_arch": [256],
-                                        "optimizer_kwargs": {"fused": True}}}),
+    "combined": ({}, {"policy_kwargs": {"features_extractor_class": "CombinedExtractor", "net_arch": [256]}}),
     "multi": ({}, {}),
     "book-sum": ({}, {"policy_kwargs": {"features_extractor_class": "MultiSensorExtractor",
                                         "features_extractor_kwargs": {"cnn": "book", "fusion": "sum",
                                                                       "fusion_dim": 512},
-                                        "net_arch": [256], "optimizer_kwargs": {"fused": True}}}),
+                                        "net_arch": [256]}}),
     "stacked": ({"frame_stack": 3}, {}),
     "n-step": ({}, {"n_steps": 3}),
     "n-step-10": ({}, {"n_steps": 10}),

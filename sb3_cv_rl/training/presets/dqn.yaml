@@ -98,9 +98,6 @@ sb3_cv_rl/Driving-v0:
     features_extractor_kwargs:
       cnn: small
     net_arch: [256]
-    # torch's fused Adam, as for Pong: one kernel for all parameters
-    optimizer_kwargs:
-      fused: true
 
 # highway-env behind the driving world's Dict (sb3_cv_rl/Highway-v0, highway-fast-v0 by default):
 # highway-env's own SB3 DQN recipe (scripts/sb3_highway_dqn.py: 20,000 steps, lr 5e-4, buffer
