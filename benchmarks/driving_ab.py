@@ -12,7 +12,7 @@ round and the medians over rounds.
 
     python benchmarks/driving_ab.py --ref e08c964              # 6 rounds, about 2 min
     python benchmarks/driving_ab.py --ref e08c964 --rounds 10
-    python benchmarks/driving_ab.py --ref e08c964 --learn      # 6 rounds, about 4 min
+    python benchmarks/driving_ab.py --ref e08c964 --learn      # 6 rounds, about 3 min
 """
 
 from __future__ import annotations
@@ -28,6 +28,11 @@ SEEDS = (0, 1, 2)
 ENV_ID = "sb3_cv_rl/Driving-v0"
 
 
+def learn_steps(steps: int) -> int:
+    """Gradient steps per ``--learn`` run for ``--steps`` env steps: one in 20."""
+    return max(steps // 20, 1)
+
+
 def child(steps: int, tries: int, cpu: int) -> None:
     """Print this tree's steps per second (median over seeds of the best of ``tries``)."""
     pin_to(cpu)
@@ -37,7 +42,7 @@ def child(steps: int, tries: int, cpu: int) -> None:
     import sb3_cv_rl  # noqa: F401  (registers the envs; PYTHONPATH picks the tree)
 
     cv2.setNumThreads(1)
-    env = gym.make("sb3_cv_rl/Driving-v0")
+    env = gym.make(ENV_ID)
     best = []
     for seed in SEEDS:
         fastest = min(time_random_steps(env, steps, seed) for _ in range(tries))
@@ -75,7 +80,7 @@ def learn_child(steps: int, tries: int, cpu: int) -> None:
 
 
 def run(tree: Path, args: argparse.Namespace) -> float:
-    flag, steps = ("--learn-child", args.steps // 20) if args.learn else ("--child", args.steps)
+    flag, steps = ("--learn-child", learn_steps(args.steps)) if args.learn else ("--child", args.steps)
     result = run_against(tree, __file__, [flag, str(steps), str(args.tries), str(args.cpu)])
     return float(result.stdout.split()[-1])
 
@@ -115,7 +120,7 @@ def main() -> None:
     wins = sum(y > x for x, y in zip(old, new))
     print(f"| median | {a:,.1f} | {b:,.1f} | {b / a:.2f} |")
     if args.learn:
-        what = (f"gradient steps/s of the DQN preset: the best of {args.tries} runs of {args.steps // 20} "
+        what = (f"gradient steps/s of the DQN preset: the best of {args.tries} runs of {learn_steps(args.steps)} "
                 "gradient steps")
     else:
         what = f"steps/s: per seed {SEEDS} the best of {args.tries} runs of {args.steps} steps, median over seeds"

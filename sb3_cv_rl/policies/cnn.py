@@ -19,12 +19,8 @@ class PoolTo(nn.AdaptiveAvgPool2d):
     pooling kernel takes its general path for it: at 64 pixels the small branch's
     convolutions end at 6 x 6, where pooling them cost about a tenth of a driving gradient step."""
 
-    def __init__(self, size: int) -> None:
-        super().__init__(size)
-        self.size = size
-
     def forward(self, input: torch.Tensor) -> torch.Tensor:
-        if input.shape[-2:] == (self.size, self.size):
+        if input.shape[-2:] == (self.output_size,) * 2:
             return input
         return super().forward(input)
 

@@ -163,7 +163,7 @@ def choose_kept_model(model: Any, best_path: Path, best_step: int, settings: Tra
     """
     env = make_env(settings.env_id, settings.env_kwargs)
     try:
-        choice = pick_model(load_model(best_path, device=settings.device), model, env, episodes,
+        choice = pick_model(load_model(best_path, env=env, device=settings.device), model, env, episodes,
                             settings.seed + CHOICE_SEED_OFFSET)
     finally:
         env.close()
@@ -406,21 +406,23 @@ def save_and_evaluate(plan: RunPlan, model: Any, folder: runs.RunFolder, log: Ep
     if keep_best is not None:
         keep_best.env.close()
         summary["best_model_history"] = keep_best.history
-        if keep_best.best_step is not None:
+        best_step = keep_best.best_step
+        if best_step is not None:
             last_step = int(model.num_timesteps)
-            if plan.preset.choice_episodes and not interrupted and keep_best.best_step != last_step:
+            if plan.preset.choice_episodes and not interrupted and best_step != last_step:
                 try:
-                    summary["model_choice"] = choose_kept_model(
-                        model, folder.file(algorithms.BEST_MODEL_FILE), keep_best.best_step, settings,
-                        plan.preset.choice_episodes)
+                    choice = choose_kept_model(model, folder.file(algorithms.BEST_MODEL_FILE), best_step, settings,
+                                               plan.preset.choice_episodes)
                 except KeyboardInterrupt:
                     interrupted = summary["interrupted"] = True
                     print("\ninterrupted: model choice and evaluation skipped", file=sys.stderr)
-                if summary.get("model_choice", {}).get("kept") == "last model":
-                    keep_best.best_step = last_step
+                else:
+                    summary["model_choice"] = choice
+                    if choice["kept"] == "last model":
+                        best_step = last_step
             # the final evaluation plays the best model, on episodes it was not chosen on
             summary["evaluated_model"] = algorithms.BEST_MODEL_FILE
-            summary["best_model_step"] = keep_best.best_step
+            summary["best_model_step"] = best_step
             evaluated = load_model(folder.file(algorithms.BEST_MODEL_FILE), device=settings.device)
     evaluation = None if interrupted else final_evaluation(evaluated, settings, plan.eval_episodes, summary)
     if evaluation is None:
