@@ -16,7 +16,7 @@ from stable_baselines3.common.preprocessing import preprocess_obs
 from torch import nn
 
 import sb3_cv_rl  # noqa: F401
-from sb3_cv_rl.policies import MultiSensorExtractor
+from sb3_cv_rl.policies import ImageExtractor, MultiSensorExtractor
 from tests.conftest import REPO_ROOT
 from tests.dict_env import SmallDictEnv
 
@@ -140,6 +140,45 @@ def test_errors_say_what_was_given_and_what_to_do():
 SMALL = dict(features_extractor_class=MultiSensorExtractor,
              features_extractor_kwargs=dict(cnn="small", cnn_output_dim=16, mlp_output_dim=8, mlp_hidden=[]),
              net_arch=[16])
+
+
+def test_the_image_extractor_is_one_image_branch_of_the_dict_extractor():
+    stacked = spaces.Box(0, 255, (4, 80, 80), np.uint8)
+    torch.manual_seed(0)
+    single = ImageExtractor(stacked, cnn="small", features_dim=96)
+    torch.manual_seed(0)
+    multi = MultiSensorExtractor(spaces.Dict({"frames": stacked}), cnn="small", cnn_output_dim=96)
+    assert single.features_dim == 96
+    assert ImageExtractor(stacked).features_dim == 128  # the small CNN's default width
+    frames = torch.rand(3, 4, 80, 80)
+    torch.testing.assert_close(single(frames), multi({"frames": frames}))
+    last = ImageExtractor(spaces.Box(0, 255, (40, 40, 3), np.uint8), cnn="nature")
+    assert last(torch.rand(2, 40, 40, 3)).shape == (2, 256)
+
+
+def test_the_image_extractor_refuses_what_is_not_one_image():
+    with pytest.raises(ValueError, match="ImageExtractor takes an image Box.*MultiSensorExtractor"):
+        ImageExtractor(MIXED)
+    with pytest.raises(ValueError, match="ImageExtractor takes an image Box"):
+        ImageExtractor(spaces.Box(-1.0, 1.0, (5,), np.float32))
+    with pytest.raises(ValueError, match="too small for cnn='nature'"):
+        ImageExtractor(spaces.Box(0, 255, (4, 24, 24), np.uint8), cnn="nature")
+
+
+def test_dqn_with_the_image_extractor_learns_on_pong_and_reloads(tmp_path):
+    env = gym.make("sb3_cv_rl/Pong-v0")
+    model = DQN("CnnPolicy", env, learning_starts=50, buffer_size=300, batch_size=8, seed=0, device="cpu",
+                policy_kwargs=dict(features_extractor_class=ImageExtractor, net_arch=[]))
+    before = [p.detach().clone() for p in model.q_net.parameters()]
+    model.learn(150)
+    assert any(not torch.equal(a, b) for a, b in zip(before, model.q_net.parameters()))
+    model.save(tmp_path / "model.zip")
+    loaded = DQN.load(tmp_path / "model.zip", device="cpu")
+    assert isinstance(loaded.q_net.features_extractor, ImageExtractor)
+    obs, _ = env.reset(seed=3)
+    frames = model.policy.obs_to_tensor(obs)[0]
+    with torch.no_grad():
+        torch.testing.assert_close(loaded.q_net(frames), model.q_net(frames))
 
 
 @pytest.mark.parametrize("channels_first", [False, True])

@@ -5,13 +5,14 @@ DQfD: learning from a teacher's demonstrations)."""
 from sb3_cv_rl.policies.cnn import CNN_BODIES, book_cnn, nature_cnn, small_cnn
 from sb3_cv_rl.policies.double_dqn import DoubleDQN
 from sb3_cv_rl.policies.dqfd import DQfD
-from sb3_cv_rl.policies.extractor import MultiSensorExtractor
+from sb3_cv_rl.policies.extractor import ImageExtractor, MultiSensorExtractor
 from sb3_cv_rl.policies.replay_buffer import LeanDictReplayBuffer, replay_memory_bytes
 
 __all__ = [
     "CNN_BODIES",
     "DQfD",
     "DoubleDQN",
+    "ImageExtractor",
     "LeanDictReplayBuffer",
     "MultiSensorExtractor",
     "book_cnn",

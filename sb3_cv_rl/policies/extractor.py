@@ -1,5 +1,6 @@
 """``MultiSensorExtractor``: one branch per observation key of a Dict, fused by concatenation
-or by a sum, for any SB3 algorithm (``MultiInputPolicy``)."""
+or by a sum, for any SB3 algorithm (``MultiInputPolicy``); ``ImageExtractor``: one such image
+branch for a plain image observation (``CnnPolicy``)."""
 
 from __future__ import annotations
 
@@ -158,6 +159,32 @@ class MultiSensorExtractor(BaseFeaturesExtractor):
         if self.fusion == "sum":
             return torch.stack(outputs).sum(dim=0)
         return torch.cat(outputs, dim=1)
+
+
+class ImageExtractor(BaseFeaturesExtractor):
+    """One image branch of :class:`MultiSensorExtractor` for an observation that is a single
+    image (``CnnPolicy``), so an Atari agent can take a cheaper CNN than SB3's ``NatureCNN``.
+
+    :param observation_space: an image ``Box`` as SB3's ``is_image_space`` decides
+        (channel-first or channel-last, stacked frames as channels).
+    :param cnn: ``"nature"``, ``"book"``, ``"small"`` or an ``nn.Module`` subclass whose
+        constructor takes the number of input channels.
+    :param features_dim: width of the ``Linear`` + ReLU after the CNN; default per CNN as in
+        :class:`MultiSensorExtractor` (nature 256, book 512, small 128, a custom class 256).
+    """
+
+    def __init__(self, observation_space: spaces.Space, cnn: CnnChoice = "small",
+                 features_dim: int | None = None) -> None:
+        if not (isinstance(observation_space, spaces.Box) and is_image_space(observation_space)):
+            raise ValueError(f"ImageExtractor takes an image Box (uint8, 3 dimensions, 1 to 4 "
+                             f"channels), got {observation_space}; for a Dict use "
+                             "MultiSensorExtractor")
+        width = features_dim or _default_cnn_width(cnn)
+        super().__init__(observation_space, width)
+        self.branch = _image_branch("observation", observation_space, cnn, width)
+
+    def forward(self, observations: torch.Tensor) -> torch.Tensor:
+        return self.branch(observations)
 
 
 def _is_vector_space(space: spaces.Space) -> bool:

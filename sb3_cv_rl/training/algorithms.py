@@ -85,9 +85,10 @@ def named_classes() -> dict[str, type]:
     from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
     from stable_baselines3.common.torch_layers import CombinedExtractor, FlattenExtractor, NatureCNN
 
-    from sb3_cv_rl.policies import LeanDictReplayBuffer, MultiSensorExtractor
+    from sb3_cv_rl.policies import ImageExtractor, LeanDictReplayBuffer, MultiSensorExtractor
 
-    return {cls.__name__: cls for cls in (MultiSensorExtractor, CombinedExtractor, NatureCNN, FlattenExtractor,
+    return {cls.__name__: cls for cls in (MultiSensorExtractor, ImageExtractor, CombinedExtractor, NatureCNN,
+                                           FlattenExtractor,
                                            LeanDictReplayBuffer, DictReplayBuffer, ReplayBuffer)}
 
 
