@@ -11,12 +11,13 @@ Three tables, each figure the median of ``--repeats`` runs taken round-robin:
    ``make_atari_vec_env(preprocessing="book")`` (the book's wrappers in a ``DummyVecEnv``);
 3. DQN training steps/s (acting, storing and one gradient step every 4 env steps) of our
    preset (80×80 book frames, Double-DQN targets, 3-step returns, 100,000 transitions), the same
-   with 1-step targets and each frame stored once (``optimize_memory_usage``), and rl-zoo3's
-   Atari DQN settings (84×84 AtariWrapper frames, ``VecFrameStack(4)``, plain DQN). All start
-   learning after 1,000 steps here, so that the timing covers learning;
-4. one gradient step alone, in milliseconds, for our preset, the same with plain DQN targets
-   and rl-zoo3's settings, and the hours that the preset's 250,000 gradient steps take at that
-   rate: the floor under a 1,000,000-step run, before any acting.
+   with 1-step targets and each frame stored once (``optimize_memory_usage``), the preset with
+   ``ImageExtractor``'s small CNN in place of NatureCNN, and rl-zoo3's Atari DQN settings
+   (84×84 AtariWrapper frames, ``VecFrameStack(4)``, plain DQN). All start learning after
+   1,000 steps here, so that the timing covers learning;
+4. one gradient step alone, in milliseconds, for our preset, the same with plain DQN targets,
+   with the small CNN, and rl-zoo3's settings, and the hours that the preset's 250,000
+   gradient steps take at that rate: the floor under a 1,000,000-step run, before any acting.
 
     python benchmarks/atari_speed.py             # 4 to 8 minutes, by the day
     python benchmarks/atari_speed.py --quick     # a rough look
@@ -122,10 +123,16 @@ def ale_alone(n_envs: int, seed: int):
     return native_atari_vec_env("ALE/Pong-v5", n_envs=n_envs, seed=seed).vector_env
 
 
+# The preset's policy with ImageExtractor's small CNN (Conv 8/4 -> 16, 4/2 -> 32, 128 features)
+# in place of NatureCNN, straight to the Q-values.
+SMALL_CNN = {"features_extractor_class": "ImageExtractor", "features_extractor_kwargs": {"cnn": "small"},
+             "net_arch": [], "optimizer_kwargs": {"fused": True}}
+
+
 def dqn_model(which: str, seed: int):
     """A DQN learner with our preset ("ours"; "ours 1-step": 1-step targets, frames stored once;
-    "ours plain": plain DQN targets) or rl-zoo3's Atari settings ("zoo"), learning after 1,000
-    steps."""
+    "ours plain": plain DQN targets; "ours small": the small CNN of ``ImageExtractor`` in place
+    of NatureCNN) or rl-zoo3's Atari settings ("zoo"), learning after 1,000 steps."""
     from stable_baselines3 import DQN
 
     from sb3_cv_rl.policies import DoubleDQN
@@ -135,7 +142,8 @@ def dqn_model(which: str, seed: int):
     if which.startswith("ours"):
         env = gym.make("sb3_cv_rl/Pong-v0")
         overrides = {"ours 1-step": {"n_steps": 1, "optimize_memory_usage": True},
-                     "ours plain": {"double_q": False}}.get(which, {})
+                     "ours plain": {"double_q": False},
+                     "ours small": {"policy_kwargs": SMALL_CNN}}.get(which, {})
         preset = resolve_preset("dqn", "sb3_cv_rl/Pong-v0", overrides, algorithms.learner_keys("dqn"))
         kwargs = algorithms.dqn_kwargs(preset.learner_kwargs, env.observation_space)
         kwargs.update(learning_starts=1000)
@@ -210,20 +218,21 @@ table("2. make_atari_vec_env as an SB3 VecEnv, steps/s over all envs",
         f"{vec[f'ale {n}']:,.0f} ({vec[f'ale {n}'] / vec[f'sb3 {n}']:.2f}x)", f"{vec[f'book {n}']:,.0f}")
        for n in args.envs])
 
-training = medians({"ours": dqn_training("ours"), "ours 1-step": dqn_training("ours 1-step"),
-                    "zoo": dqn_training("zoo")})
+training = medians({which: dqn_training(which) for which in ("ours", "ours 1-step", "ours small", "zoo")})
 table("3. DQN learning, env steps/s (one gradient step of batch 32 every 4 steps)",
       ("settings", "steps/s", "ratio to rl-zoo3"),
       [("our Pong-v0 preset (80x80, Double DQN, 3-step)", f"{training['ours']:.1f}",
         f"{training['ours'] / training['zoo']:.2f}x"),
        ("the same with 1-step targets, frames stored once", f"{training['ours 1-step']:.1f}",
         f"{training['ours 1-step'] / training['zoo']:.2f}x"),
+       ("the same with ImageExtractor's small CNN", f"{training['ours small']:.1f}",
+        f"{training['ours small'] / training['zoo']:.2f}x"),
        ("rl-zoo3 Atari DQN (84x84 AtariWrapper)", f"{training['zoo']:.1f}", "1.00x")])
 
-steps = medians({which: gradient_step(which) for which in ("ours", "ours plain", "zoo")})
+steps = medians({which: gradient_step(which) for which in ("ours", "ours plain", "ours small", "zoo")})
 GRADIENT_STEPS = 250_000  # the preset's 1,000,000 env steps, one gradient step every 4
 table(f"4. One gradient step alone (batch 32), and {GRADIENT_STEPS:,} of them: the preset's 1,000,000 env steps",
       ("settings", "ms", f"hours for {GRADIENT_STEPS:,}"),
       [(label, f"{steps[which]:.1f}", f"{steps[which] * GRADIENT_STEPS / 3.6e6:.2f}") for which, label in
        (("ours", "our Pong-v0 preset (80x80, Double DQN)"), ("ours plain", "the same with plain DQN targets"),
-        ("zoo", "rl-zoo3 Atari DQN (84x84, plain DQN)"))])
+        ("ours small", "the preset with ImageExtractor's small CNN"), ("zoo", "rl-zoo3 Atari DQN (84x84, plain DQN)"))])
