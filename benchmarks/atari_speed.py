@@ -225,7 +225,7 @@ table("3. DQN learning, env steps/s (one gradient step of batch 32 every 4 steps
         f"{training['ours'] / training['zoo']:.2f}x"),
        ("the same with 1-step targets, frames stored once", f"{training['ours 1-step']:.1f}",
         f"{training['ours 1-step'] / training['zoo']:.2f}x"),
-       ("the same with ImageExtractor's small CNN", f"{training['ours small']:.1f}",
+       ("the preset with ImageExtractor's small CNN", f"{training['ours small']:.1f}",
         f"{training['ours small'] / training['zoo']:.2f}x"),
        ("rl-zoo3 Atari DQN (84x84 AtariWrapper)", f"{training['zoo']:.1f}", "1.00x")])
 
