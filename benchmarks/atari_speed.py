@@ -1,6 +1,6 @@
 """Pong's speed beside SB3's Atari pipeline and rl-zoo3's DQN settings, in one process.
 
-Three tables, each figure the median of ``--repeats`` runs taken round-robin:
+Four tables, each figure the median of ``--repeats`` runs taken round-robin:
 
 1. env steps/s of ``sb3_cv_rl/Pong-v0`` with one env (book and nature preprocessing);
 2. steps/s (summed over envs) of ``make_atari_vec_env(preprocessing="nature")``, which runs

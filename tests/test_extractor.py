@@ -17,6 +17,7 @@ from torch import nn
 
 import sb3_cv_rl  # noqa: F401
 from sb3_cv_rl.policies import ImageExtractor, MultiSensorExtractor
+from sb3_cv_rl.training import algorithms
 from tests.conftest import REPO_ROOT
 from tests.dict_env import SmallDictEnv
 
@@ -152,8 +153,16 @@ def test_the_image_extractor_is_one_image_branch_of_the_dict_extractor():
     assert ImageExtractor(stacked).features_dim == 128  # the small CNN's default width
     frames = torch.rand(3, 4, 80, 80)
     torch.testing.assert_close(single(frames), multi({"frames": frames}))
+    torch.manual_seed(0)
     last = ImageExtractor(spaces.Box(0, 255, (40, 40, 3), np.uint8), cnn="nature")
-    assert last(torch.rand(2, 40, 40, 3)).shape == (2, 256)
+    torch.manual_seed(0)
+    first = ImageExtractor(spaces.Box(0, 255, (3, 40, 40), np.uint8), cnn="nature")
+    image = torch.rand(2, 40, 40, 3)
+    assert last(image).shape == (2, 256)
+    torch.testing.assert_close(last(image), first(image.permute(0, 3, 1, 2)))
+    floats = spaces.Box(0.0, 1.0, (4, 40, 40), np.float32)
+    assert ImageExtractor(floats, normalized_image=True).features_dim == 128
+    assert algorithms.named_classes()["ImageExtractor"] is ImageExtractor  # presets name it
 
 
 def test_the_image_extractor_refuses_what_is_not_one_image():
@@ -163,9 +172,11 @@ def test_the_image_extractor_refuses_what_is_not_one_image():
         ImageExtractor(spaces.Box(-1.0, 1.0, (5,), np.float32))
     with pytest.raises(ValueError, match="too small for cnn='nature'"):
         ImageExtractor(spaces.Box(0, 255, (4, 24, 24), np.uint8), cnn="nature")
+    with pytest.raises(ValueError, match="ImageExtractor takes an image Box.*normalized_image=True"):
+        ImageExtractor(spaces.Box(0.0, 1.0, (4, 40, 40), np.float32))
 
 
-def test_dqn_with_the_image_extractor_learns_on_pong_and_reloads(tmp_path):
+def test_dqn_with_the_image_extractor_trains_on_pong_and_reloads(tmp_path):
     env = gym.make("sb3_cv_rl/Pong-v0")
     model = DQN("CnnPolicy", env, learning_starts=50, buffer_size=300, batch_size=8, seed=0, device="cpu",
                 policy_kwargs=dict(features_extractor_class=ImageExtractor, net_arch=[]))

@@ -133,7 +133,7 @@ class MultiSensorExtractor(BaseFeaturesExtractor):
                     width = cnn_output_dim.get(key) or _default_cnn_width(choice)
                 else:
                     width = cnn_output_dim or _default_cnn_width(choice)
-                branches[key] = _image_branch(key, space, choice, width)
+                branches[key] = _image_branch(f"key {key!r}", space, choice, width)
             elif _is_vector_space(space):
                 width = fusion_dim if fusion == "sum" else mlp_output_dim
                 branches[key] = VectorBranch(get_flattened_obs_dim(space), mlp_hidden, width)
@@ -171,15 +171,21 @@ class ImageExtractor(BaseFeaturesExtractor):
         constructor takes the number of input channels.
     :param features_dim: width of the ``Linear`` + ReLU after the CNN; default per CNN as in
         :class:`MultiSensorExtractor` (nature 256, book 512, small 128, a custom class 256).
+    :param normalized_image: whether images are already floats in [0, 1].
+
+    SB3's DQN puts ``net_arch`` hidden layers (``[64, 64]`` by default with any extractor but
+    ``NatureCNN``) between the features and the Q-values; ``net_arch=[]`` maps the features
+    straight to them, as with ``NatureCNN``.
     """
 
     def __init__(self, observation_space: spaces.Space, cnn: CnnChoice = "small",
-                 features_dim: int | None = None) -> None:
-        if not (isinstance(observation_space, spaces.Box) and is_image_space(observation_space)):
-            raise ValueError(f"ImageExtractor takes an image Box (uint8, 3 dimensions, 1 to 4 "
-                             f"channels), got {observation_space}; for a Dict use "
-                             "MultiSensorExtractor")
-        width = features_dim or _default_cnn_width(cnn)
+                 features_dim: int | None = None, normalized_image: bool = False) -> None:
+        if not (isinstance(observation_space, spaces.Box)
+                and is_image_space(observation_space, check_channels=False, normalized_image=normalized_image)):
+            raise ValueError(f"ImageExtractor takes an image Box (3 dimensions, channel-first or channel-last, "
+                             f"uint8 from 0 to 255, or floats in [0, 1] with normalized_image=True), got "
+                             f"{observation_space}; for a Dict use MultiSensorExtractor")
+        width = _default_cnn_width(cnn) if features_dim is None else features_dim
         super().__init__(observation_space, width)
         self.branch = _image_branch("observation", observation_space, cnn, width)
 
@@ -199,18 +205,19 @@ def _default_cnn_width(choice: CnnChoice) -> int:
     return DEFAULT_CUSTOM_OUTPUT_DIM
 
 
-def _image_branch(key: str, space: spaces.Box, choice: Any, width: int) -> ImageBranch:
+def _image_branch(where: str, space: spaces.Box, choice: Any, width: int) -> ImageBranch:
+    """The branch for one image; ``where`` names it in errors ("key 'camera'", "observation")."""
     channels_first = is_image_space_channels_first(space)
     n_channels = space.shape[0] if channels_first else space.shape[-1]
     if isinstance(choice, str):
         if choice not in CNN_BODIES:
-            raise ValueError(f"cnn={choice!r} for key {key!r}: expected one of {list(CNN_BODIES)} "
+            raise ValueError(f"cnn={choice!r} for {where}: expected one of {list(CNN_BODIES)} "
                              "or an nn.Module subclass")
         body = CNN_BODIES[choice](n_channels)
     elif isinstance(choice, type) and issubclass(choice, nn.Module):
         body = choice(n_channels)
     else:
-        raise ValueError(f"cnn={choice!r} for key {key!r}: expected one of {list(CNN_BODIES)} "
+        raise ValueError(f"cnn={choice!r} for {where}: expected one of {list(CNN_BODIES)} "
                          "or an nn.Module subclass")
     try:
         return ImageBranch(body, space, width, channels_first)
@@ -218,7 +225,7 @@ def _image_branch(key: str, space: spaces.Box, choice: Any, width: int) -> Image
         height, width_px = space.shape[1:] if channels_first else space.shape[:2]
         name = choice if isinstance(choice, str) else choice.__name__
         raise ValueError(
-            f"image key {key!r} of {height}x{width_px} pixels is too small for cnn={name!r} "
+            f"image {where} of {height}x{width_px} pixels is too small for cnn={name!r} "
             f"({str(error).splitlines()[0]}); use a CNN that takes it or larger images: 'small' "
             "takes 20x20 and up, 'nature' and 'book' 36x36 and up"
         ) from None
