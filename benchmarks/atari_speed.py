@@ -123,10 +123,10 @@ def ale_alone(n_envs: int, seed: int):
     return native_atari_vec_env("ALE/Pong-v5", n_envs=n_envs, seed=seed).vector_env
 
 
-# The preset's policy with ImageExtractor's small CNN (Conv 8/4 -> 16, 4/2 -> 32, 128 features)
-# in place of NatureCNN, straight to the Q-values.
+# ImageExtractor's small CNN (Conv 8/4 -> 16, 4/2 -> 32, 128 features) in place of NatureCNN,
+# straight to the Q-values; the rest of the preset's policy_kwargs (its optimiser) stays.
 SMALL_CNN = {"features_extractor_class": "ImageExtractor", "features_extractor_kwargs": {"cnn": "small"},
-             "net_arch": [], "optimizer_kwargs": {"fused": True}}
+             "net_arch": []}
 
 
 def dqn_model(which: str, seed: int):
@@ -141,10 +141,13 @@ def dqn_model(which: str, seed: int):
 
     if which.startswith("ours"):
         env = gym.make("sb3_cv_rl/Pong-v0")
+        preset = resolve_preset("dqn", "sb3_cv_rl/Pong-v0", {}, algorithms.learner_keys("dqn"))
         overrides = {"ours 1-step": {"n_steps": 1, "optimize_memory_usage": True},
                      "ours plain": {"double_q": False},
-                     "ours small": {"policy_kwargs": SMALL_CNN}}.get(which, {})
-        preset = resolve_preset("dqn", "sb3_cv_rl/Pong-v0", overrides, algorithms.learner_keys("dqn"))
+                     "ours small": {"policy_kwargs": {**preset.learner_kwargs.get("policy_kwargs", {}),
+                                                      **SMALL_CNN}}}.get(which, {})
+        if overrides:
+            preset = resolve_preset("dqn", "sb3_cv_rl/Pong-v0", overrides, algorithms.learner_keys("dqn"))
         kwargs = algorithms.dqn_kwargs(preset.learner_kwargs, env.observation_space)
         kwargs.update(learning_starts=1000)
         return (DoubleDQN if preset.double_q else DQN)("CnnPolicy", env, seed=seed, device="cpu", **kwargs)
