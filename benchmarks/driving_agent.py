@@ -31,6 +31,11 @@ evaluation seeds for
               intersection from a free one come into view before the car must brake for them
   dqfd-visible-lidar-40m  dqfd-lidar-40m taught by rules-visible instead of rules: a
               teacher whose actions follow from what the learner's images show
+  aux         multi whose features also learn to predict the simulator's label of the next
+              intersection within 40 m (none, free, contested: what the rules driver slows for),
+              a cross-entropy of weight 1 beside the TD loss (AuxiliaryDQN); the label is given
+              at training time only
+  aux-0.1     aux with the cross-entropy at weight 0.1
 
 Every DQN agent is train.py's preset for the env with only the named change, trained through
 ``train()`` (run folders under --output), then evaluated on 20 episodes seeded 10,000 + seed.
@@ -93,6 +98,10 @@ AGENTS["dqfd-lidar-40m"] = (AGENTS["lidar-40m"][0], AGENTS["dqfd"][1])
 #: actions follow from what the learner sees.
 AGENTS["dqfd-visible-lidar-40m"] = (AGENTS["lidar-40m"][0], {
     **AGENTS["dqfd"][1], "demonstrations": {**AGENTS["dqfd"][1]["demonstrations"], "teacher": "rules-visible"}})
+#: multi whose features also learn to predict whether the intersection ahead is contested
+#: (AuxiliaryDQN, the simulator's label at training time only), at two weights of that loss.
+AGENTS["aux"] = ({}, {"auxiliary": {"label": "intersection", "weight": 1.0}})
+AGENTS["aux-0.1"] = ({}, {"auxiliary": {"label": "intersection", "weight": 0.1}})
 DRIVERS = ["random", "rules", "rules-visible", "cruise"]  # no training
 NAMES = [*DRIVERS, *AGENTS]
 

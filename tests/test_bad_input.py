@@ -163,3 +163,24 @@ def test_bad_demonstrations_are_refused_before_anything_is_written(capsys, tmp_p
     check_usage_error(capsys, tmp_path, TRAIN + ["--env", "sb3_cv_rl/Driving-v0", "--output", str(tmp_path / "out"),
                                                  "--hyperparams", "demonstrations={teacher: rules, steps: -3}"],
                       "demonstrations.steps must be a whole number >= 1")
+
+
+@pytest.mark.parametrize(("value", "fragment"), [
+    ("{label: lane}", "auxiliary.label='lane' is not a label; valid: intersection"),
+    ("{label: intersection, weight: -1}", "auxiliary.weight must be a number >= 0"),
+    ("{label: intersection, size: 3}", "auxiliary key"),
+    ("intersection", "auxiliary must be a mapping"),
+])
+def test_bad_auxiliary_settings_are_refused_before_anything_is_written(capsys, tmp_path, value, fragment):
+    check_usage_error(capsys, tmp_path, TRAIN + ["--env", "sb3_cv_rl/Driving-v0", "--output", str(tmp_path / "out"),
+                                                 "--hyperparams", f"auxiliary={value}"], fragment)
+
+
+def test_an_auxiliary_label_the_env_cannot_give_or_beside_demonstrations_is_refused(capsys, tmp_path):
+    check_usage_error(capsys, tmp_path, TRAIN + ["--env", "CartPole-v1", "--output", str(tmp_path / "out"),
+                                                 "--hyperparams", "auxiliary={label: intersection}"],
+                      "auxiliary.label='intersection'", "labels sb3_cv_rl/Driving-v0 envs")
+    check_usage_error(capsys, tmp_path, TRAIN + ["--env", "sb3_cv_rl/Driving-v0", "--output", str(tmp_path / "out"),
+                                                 "--hyperparams", "auxiliary={label: intersection}",
+                                                 "demonstrations={teacher: rules, steps: 100}"],
+                      "auxiliary and demonstrations cannot be combined")

@@ -34,17 +34,23 @@ class DoubleDQN(DQN):
         values = th.gather(self.q_net(batch.observations), dim=1, index=batch.actions.long())
         return F.smooth_l1_loss(values, self.td_targets(batch))
 
+    def optimizers(self) -> list[th.optim.Optimizer]:
+        """The optimisers every gradient step steps: the policy's."""
+        return [self.policy.optimizer]
+
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
-        losses = []
+        optimizers, losses = self.optimizers(), []
         for _ in range(gradient_steps):
             loss = self.batch_loss(batch_size)
             losses.append(loss.item())
-            self.policy.optimizer.zero_grad()
+            for optimizer in optimizers:
+                optimizer.zero_grad()
             loss.backward()
             th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
-            self.policy.optimizer.step()
+            for optimizer in optimizers:
+                optimizer.step()
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/loss", np.mean(losses))

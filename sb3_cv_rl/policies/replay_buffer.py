@@ -11,11 +11,17 @@ With ``n_steps > 1`` it samples n-step returns, as SB3's ``NStepReplayBuffer`` d
 Boxes (SB3 has none for Dict observations): the reward summed over the next ``n_steps``
 transitions, discounted, up to the first episode end or the newest transition, and the
 observation after the last of them with the discount ``gamma ** k`` for its value.
+
+With ``label_key`` it also keeps, per transition, an integer label that the env gives in
+``info[label_key]`` for the observation it returns (e.g. the driving world's
+:class:`~sb3_cv_rl.envs.driving.labels.IntersectionLabel`), and samples
+:class:`LabelledSamples`: the label of each sampled observation, -1 where it is unknown (an
+episode's first observation, whose label came with ``reset``).
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch as th
@@ -23,6 +29,18 @@ from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.type_aliases import DictReplayBufferSamples
 from stable_baselines3.common.vec_env import VecNormalize
+
+
+class LabelledSamples(NamedTuple):
+    """SB3's ``DictReplayBufferSamples`` with the label of each sampled observation."""
+
+    observations: dict[str, th.Tensor]
+    actions: th.Tensor
+    next_observations: dict[str, th.Tensor]
+    dones: th.Tensor
+    rewards: th.Tensor
+    discounts: th.Tensor | None
+    labels: th.Tensor  # (N,) int64, -1: unknown
 
 
 def replay_memory_bytes(observation_space: spaces.Space, action_space: spaces.Space, buffer_size: int,
@@ -62,6 +80,8 @@ class LeanDictReplayBuffer(ReplayBuffer):
     :param n_steps: transitions summed into each sampled return (1: one-step returns).
     :param gamma: the discount of the n-step returns (the algorithm's ``gamma``; unused with
         ``n_steps=1``).
+    :param label_key: keep ``info[label_key]`` (an int >= 0) as the label of the observation
+        returned with it, and sample :class:`LabelledSamples`; None: no labels.
     """
 
     observation_space: spaces.Dict
@@ -70,7 +90,8 @@ class LeanDictReplayBuffer(ReplayBuffer):
 
     def __init__(self, buffer_size: int, observation_space: spaces.Dict, action_space: spaces.Space,
                  device: th.device | str = "auto", n_envs: int = 1, optimize_memory_usage: bool = False,
-                 handle_timeout_termination: bool = True, n_steps: int = 1, gamma: float = 0.99) -> None:
+                 handle_timeout_termination: bool = True, n_steps: int = 1, gamma: float = 0.99,
+                 label_key: str | None = None) -> None:
         if not isinstance(observation_space, spaces.Dict):
             raise ValueError(f"LeanDictReplayBuffer needs a spaces.Dict observation space, got "
                              f"{observation_space}; use SB3's ReplayBuffer(optimize_memory_usage=True)")
@@ -78,7 +99,7 @@ class LeanDictReplayBuffer(ReplayBuffer):
             raise ValueError(f"n_steps={n_steps!r}: expected an int >= 1")
         if not 0.0 <= gamma <= 1.0:
             raise ValueError(f"gamma={gamma!r}: expected a number in [0, 1]")
-        self.n_steps, self.gamma = n_steps, float(gamma)
+        self.n_steps, self.gamma, self.label_key = n_steps, float(gamma), label_key
         # ReplayBuffer.__init__ would allocate Box-shaped arrays: skip to BaseBuffer's
         super(ReplayBuffer, self).__init__(buffer_size, observation_space, action_space, device, n_envs=n_envs)
         self.buffer_size = max(buffer_size // n_envs, 1)
@@ -99,12 +120,14 @@ class LeanDictReplayBuffer(ReplayBuffer):
         # final observations of episodes that ended at (slot, env)
         self.has_final = np.zeros((self.buffer_size, self.n_envs), dtype=bool)
         self.final_observations: dict[tuple[int, int], dict[str, np.ndarray]] = {}
+        # with label_key: the label of the observation in (slot, env); -1: unknown
+        self.labels = None if label_key is None else np.full((self.buffer_size, self.n_envs), -1, dtype=np.int16)
 
     @property
     def nbytes(self) -> int:
         """Bytes held now, final observations included."""
         arrays = [*self.observations.values(), self.actions, self.rewards, self.dones, self.timeouts,
-                  self.has_final]
+                  self.has_final, *([] if self.labels is None else [self.labels])]
         kept = sum(obs.nbytes for final in self.final_observations.values() for obs in final.values())
         return sum(array.nbytes for array in arrays) + kept
 
@@ -134,9 +157,23 @@ class LeanDictReplayBuffer(ReplayBuffer):
         self.dones[pos] = np.asarray(done)
         if self.handle_timeout_termination:
             self.timeouts[pos] = np.array([info.get("TimeLimit.truncated", False) for info in infos])
+        if self.label_key is not None and self.labels is not None:
+            self._add_labels(self.labels, pos, following, infos, self.label_key)
         self.pos = following
         if self.pos == 0:
             self.full = True
+
+    def _add_labels(self, store: np.ndarray, pos: int, following: int, infos: list[dict[str, Any]], key: str
+                    ) -> None:
+        """The labels of the next observations go with their slot, ``following``. Slot ``pos``
+        kept the label of the previous step's next observation, which ``obs`` is, unless that
+        step ended its episode: ``obs`` is then the next episode's first, of unknown label."""
+        previous = (pos - 1) % self.buffer_size
+        store[pos][self.dones[previous] > 0] = -1
+        labels = [info.get(key, -1) for info in infos]
+        if any(isinstance(label, bool) or not isinstance(label, (int, np.integer)) or label < -1 for label in labels):
+            raise ValueError(f"info[{key!r}] must be an int >= 0 (or -1: unknown), got {labels}")
+        store[following] = labels
 
     def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> DictReplayBufferSamples:  # type: ignore[override]
         env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
@@ -151,7 +188,7 @@ class LeanDictReplayBuffer(ReplayBuffer):
         obs_, next_obs_ = self._normalize_obs(obs, env), self._normalize_obs(next_obs, env)
         assert isinstance(obs_, dict) and isinstance(next_obs_, dict)
         dones = self.dones[last, env_indices] * (1 - self.timeouts[last, env_indices])
-        return DictReplayBufferSamples(
+        samples = DictReplayBufferSamples(
             observations={key: self.to_torch(value) for key, value in obs_.items()},
             actions=self.to_torch(self.actions[batch_inds, env_indices]),
             next_observations={key: self.to_torch(value) for key, value in next_obs_.items()},
@@ -159,6 +196,10 @@ class LeanDictReplayBuffer(ReplayBuffer):
             rewards=self.to_torch(rewards),
             discounts=None if discounts is None else self.to_torch(discounts),
         )
+        if self.labels is None:
+            return samples
+        labels = th.as_tensor(self.labels[batch_inds, env_indices].astype(np.int64), device=self.device)
+        return LabelledSamples(*samples, labels=labels)  # type: ignore[return-value]
 
     def _returns(self, batch_inds: np.ndarray, env_indices: np.ndarray, env: VecNormalize | None
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:

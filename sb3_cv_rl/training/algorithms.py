@@ -220,20 +220,23 @@ def available_memory() -> int | None:
 
 def build_learner(
     algo: str, env: Any, learner_kwargs: dict[str, Any], seed: int, device: str, policy: str | None,
-    double_q: bool = False, demonstrations: Any = None,
+    double_q: bool = False, demonstrations: Any = None, auxiliary: Any = None,
 ) -> Any:
     """A fresh learner; a value the learner rejects becomes a :class:`UsageError`.
 
     :param double_q: DQN with Double-DQN targets (:class:`~sb3_cv_rl.policies.DoubleDQN`).
     :param demonstrations: a preset's :class:`~sb3_cv_rl.training.demonstrations.Demonstrations`:
         DQfD (:class:`~sb3_cv_rl.policies.DQfD`, Double-DQN targets) with its arguments.
+    :param auxiliary: a preset's :class:`~sb3_cv_rl.training.auxiliary.Auxiliary`:
+        :class:`~sb3_cv_rl.policies.AuxiliaryDQN` (Double-DQN targets), its buffer keeping the
+        training env's labels.
     """
     try:
         if algo == "qlearning":
             return QLearner(env, seed=seed, **learner_kwargs)
         from stable_baselines3 import DQN
 
-        from sb3_cv_rl.policies import DoubleDQN, DQfD
+        from sb3_cv_rl.policies import AuxiliaryDQN, DoubleDQN, DQfD
 
         single = env.envs[0] if hasattr(env, "envs") else env
         kwargs = dqn_kwargs(learner_kwargs, single.observation_space)
@@ -241,6 +244,11 @@ def build_learner(
         if demonstrations is not None:
             learner = DQfD
             kwargs.update(demonstrations.learner_kwargs())
+        if auxiliary is not None:
+            learner = AuxiliaryDQN
+            kwargs.update(auxiliary.learner_kwargs())
+            kwargs["replay_buffer_kwargs"] = {**dict(kwargs.get("replay_buffer_kwargs") or {}),
+                                              "label_key": auxiliary.info_key}
         return learner(policy_for(single, policy), env, seed=seed, device=device, verbose=0, **kwargs)
     except (TypeError, ValueError, AssertionError) as error:
         raise UsageError(f"cannot build {algo} with {learner_kwargs}: {error}") from error

@@ -36,7 +36,8 @@ class SaveProgress(BaseCallback):
         return True
 
     def status_line(self) -> str:
-        """``steps N | episodes E | last 20: return R, route 0.xx, collisions 0.xx``."""
+        """``steps N | episodes E | last 20: return R, route 0.xx, collisions 0.xx``, then the
+        learner's own figures where it gives them (``progress_figures()``)."""
         rows = self.log.rows[-self.recent:]
         parts = [f"steps {self.num_timesteps}", f"episodes {len(self.log.rows)}"]
         if rows:
@@ -46,6 +47,9 @@ class SaveProgress(BaseCallback):
                 if values:
                     figures.append(f"{label} {sum(values) / len(values):.2f}")
             parts.append(f"last {len(rows)}: " + ", ".join(figures))
+        learner_figures = getattr(getattr(self, "model", None), "progress_figures", None)  # AuxiliaryDQN
+        if callable(learner_figures) and (extra := learner_figures()):
+            parts.append(", ".join(f"{label} {value:.2f}" for label, value in extra.items()))
         return " | ".join(parts)
 
 

@@ -40,7 +40,8 @@ CHECKPOINT_MINUTES = 10.0
 
 # replay-buffer arrays a checkpoint keeps, where the buffer has them (a dict of arrays for Dict
 # observations; None where SB3 stores no next_observations)
-_BUFFER_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts", "has_final")
+_BUFFER_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts", "has_final",
+                  "labels")
 
 
 def save_replay_buffer(buffer: Any, path: Path) -> Path:

@@ -97,6 +97,7 @@ def make_vec_env(
     seed: int,
     episode_log: EpisodeLog | None = None,
     reward_scale: float = 1.0,
+    wrapper: Callable[[gym.Env], gym.Env] | None = None,
 ):
     """An SB3 ``VecEnv`` of ``n_envs`` copies, each recording its episodes to ``episode_log``.
 
@@ -106,6 +107,8 @@ def make_vec_env(
 
     :param reward_scale: the learner sees ``reward * reward_scale``; the episode log keeps the
         env's own rewards.
+    :param wrapper: wraps each made env first (e.g. a preset's ``auxiliary`` label); Python envs
+        only.
     """
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
@@ -113,6 +116,9 @@ def make_vec_env(
     env_kwargs = dict(env_kwargs or {})
     native = native_vec_env(env_id, env_kwargs, n_envs, seed)
     if native is not None:
+        if wrapper is not None:
+            native.close()
+            raise UsageError(f"{env_id} with {env_kwargs} runs a native vector env, which takes no wrapper")
         if reward_scale != 1.0:
             native.close()
             raise UsageError(f"reward_scale applies to Python envs only; {env_id} with {env_kwargs} runs a "
@@ -122,6 +128,8 @@ def make_vec_env(
     def factory(rank: int) -> Callable[[], gym.Env]:
         def build() -> gym.Env:
             env = make_env(env_id, env_kwargs)
+            if wrapper is not None:
+                env = wrapper(env)
             if episode_log is not None:
                 env = RecordEpisodes(env, episode_log)
             if reward_scale != 1.0:

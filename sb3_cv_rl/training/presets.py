@@ -10,11 +10,12 @@ import yaml
 
 from sb3_cv_rl.errors import UsageError
 from sb3_cv_rl.keys import reject_unknown_keys
+from sb3_cv_rl.training.auxiliary import Auxiliary, parse_auxiliary
 from sb3_cv_rl.training.demonstrations import Demonstrations, parse_demonstrations
 
 #: Keys of a preset that configure the run rather than the learner's constructor.
 RUN_KEYS = ("n_timesteps", "eval_episodes", "policy", "reward_scale", "double_q", "eval_every",
-            "eval_every_episodes", "choice_episodes", "checkpoint_every", "demonstrations")
+            "eval_every_episodes", "choice_episodes", "checkpoint_every", "demonstrations", "auxiliary")
 
 #: The key of a preset entry that holds env constructor arguments (e.g. the driving world's
 #: sensor ranges); ``--env-kwargs`` overrides them key by key. Not a ``--hyperparams`` key.
@@ -39,6 +40,7 @@ class Preset:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     demonstrations: Demonstrations | None = None
     choice_episodes: int = 0
+    auxiliary: Auxiliary | None = None
 
 
 def preset_table(algo: str) -> dict[str, dict[str, Any]]:
@@ -115,10 +117,14 @@ def resolve_preset(
     checkpoint_every = settings.pop("checkpoint_every", 0)
     choice_episodes = settings.pop("choice_episodes", 0)
     demonstrations = parse_demonstrations(settings.pop("demonstrations", None))
+    auxiliary = parse_auxiliary(settings.pop("auxiliary", None))
+    if auxiliary is not None and demonstrations is not None:
+        raise UsageError("auxiliary and demonstrations cannot be combined: set one of them to null")
     for key, value in (("eval_every", eval_every), ("eval_every_episodes", eval_every_episodes),
                        ("checkpoint_every", checkpoint_every), ("choice_episodes", choice_episodes)):
         if not isinstance(value, int) or isinstance(value, bool) or value < 0:
             raise UsageError(f"{key} must be an integer >= 0, got {value!r}")
     return Preset(algo, env_id, int(n_timesteps), int(eval_episodes), policy, float(reward_scale), double_q,
                   eval_every, max(1, eval_every_episodes), settings, checkpoint_every=checkpoint_every,
-                  env_kwargs=env_kwargs, demonstrations=demonstrations, choice_episodes=choice_episodes)
+                  env_kwargs=env_kwargs, demonstrations=demonstrations, choice_episodes=choice_episodes,
+                  auxiliary=auxiliary)

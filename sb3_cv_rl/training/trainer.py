@@ -20,6 +20,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList, Every
 import sb3_cv_rl
 from sb3_cv_rl.errors import UsageError
 from sb3_cv_rl.training import algorithms, plots, runs
+from sb3_cv_rl.training.auxiliary import parse_auxiliary
 from sb3_cv_rl.training.callbacks import KeepBestModel, SaveProgress
 from sb3_cv_rl.training.checkpoints import (
     BUFFER_FILE,
@@ -241,7 +242,8 @@ def recorded_preset(config: dict[str, Any]) -> Preset:
                   int(config.get("eval_every", 0)), int(config.get("eval_every_episodes", 10)),
                   dict(config.get("hyperparams") or {}), checkpoint_every=int(config.get("checkpoint_every", 0)),
                   demonstrations=parse_demonstrations(config.get("demonstrations")),
-                  choice_episodes=int(config.get("choice_episodes", 0)))
+                  choice_episodes=int(config.get("choice_episodes", 0)),
+                  auxiliary=parse_auxiliary(config.get("auxiliary")))
 
 
 def plan_run(settings: TrainSettings, recorded: dict[str, Any] | None = None) -> RunPlan:
@@ -270,6 +272,8 @@ def plan_run(settings: TrainSettings, recorded: dict[str, Any] | None = None) ->
             demonstrations = preset.demonstrations
             if demonstrations is not None:
                 build_teacher(demonstrations.teacher, probe)  # a teacher that cannot drive this env fails now
+            if preset.auxiliary is not None:
+                preset.auxiliary.wrap(probe)  # a label this env cannot give fails now
             check_replay_memory(preset.learner_kwargs, probe, demonstrations.steps if demonstrations else 0)
         policy = algorithms.policy_for(probe, preset.policy) if algo == "dqn" else None
         return RunPlan(
@@ -303,6 +307,7 @@ def run_config(plan: RunPlan) -> dict[str, Any]:
         "choice_episodes": preset.choice_episodes,
         "checkpoint_every": plan.checkpoint_every,
         "demonstrations": asdict(preset.demonstrations) if preset.demonstrations is not None else None,
+        "auxiliary": asdict(preset.auxiliary) if preset.auxiliary is not None else None,
         "torch_threads": plan.threads,
         "hyperparams": preset.learner_kwargs,
         "hyperparams_overrides": settings.hyperparams,
@@ -460,11 +465,13 @@ def train(settings: TrainSettings, resume_dir: str | Path | None = None) -> dict
     if plan.algo == "qlearning":
         train_env = RecordEpisodes(make_env(settings.env_id, settings.env_kwargs), log)
     else:
+        auxiliary = plan.preset.auxiliary
         train_env = make_vec_env(settings.env_id, settings.env_kwargs, settings.n_envs, settings.seed, log,
-                                 reward_scale=plan.preset.reward_scale)
+                                 reward_scale=plan.preset.reward_scale,
+                                 wrapper=auxiliary.wrap if auxiliary is not None else None)
     model = algorithms.build_learner(plan.algo, train_env, plan.preset.learner_kwargs, settings.seed,
                                      settings.device, plan.policy, double_q=plan.preset.double_q,
-                                     demonstrations=plan.preset.demonstrations)
+                                     demonstrations=plan.preset.demonstrations, auxiliary=plan.preset.auxiliary)
     taught = teach(plan, model, pretrain=checkpoint is None) if plan.preset.demonstrations is not None else None
     if checkpoint is not None:
         model = restore_checkpoint(checkpoint, plan.algo, model, train_env, log, settings.device)

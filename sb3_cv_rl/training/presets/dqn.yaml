@@ -17,6 +17,10 @@
 #   demonstrations a teacher drives first and DQN learns from its drives too (DQfD, Double-DQN
 #                  targets): a mapping of teacher, steps, pretrain_steps, fraction, margin,
 #                  margin_weight (sb3_cv_rl/training/demonstrations.py); null: none
+#   auxiliary      the training envs label every observation with what the simulator knows
+#                  and DQN's features also learn to predict it (AuxiliaryDQN, Double-DQN
+#                  targets): a mapping of label, weight (sb3_cv_rl/training/auxiliary.py);
+#                  null: none
 # Classes are named as strings: policy_kwargs.features_extractor_class (MultiSensorExtractor,
 # CombinedExtractor, ...) and replay_buffer_class (Dict observations default to
 # LeanDictReplayBuffer, which stores each observation once).
@@ -32,6 +36,7 @@ default:
   choice_episodes: 0
   checkpoint_every: 25000
   demonstrations: null
+  auxiliary: null
   learning_rate: 0.0001
   buffer_size: 100000
   learning_starts: 1000

@@ -1,0 +1,58 @@
+"""What the simulator knows of the intersection ahead, as a label for training only.
+
+A learner that is to stop for the traffic car about to cross its route has to pick that car
+out of a handful of dashcam pixels. The simulator knows whether the intersection is contested
+(:func:`~sb3_cv_rl.envs.driving.rules_driver.contesting_cars`, what the rules driver slows
+for), so a learner may be asked to predict it from its images
+(:class:`~sb3_cv_rl.policies.AuxiliaryDQN`): the label steers what its CNNs learn to see.
+The label is never part of the observation, and a trained policy does not need it.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+
+from sb3_cv_rl.envs.driving.rules_driver import LOOK_AHEAD, contesting_cars, next_intersection
+
+#: The classes of ``info["intersection"]``: no intersection of the route within ``LOOK_AHEAD``
+#: (40 m) ahead (or the ego is inside it), a free one, a contested one.
+INTERSECTION_CLASSES = ("none", "free", "contested")
+
+
+def intersection_label(world: Any) -> int:
+    """The class (an index of :data:`INTERSECTION_CLASSES`) of the route's next intersection:
+    contested where a traffic car holds a conflicting connector or will ask for one less than
+    a second after the ego could be on its own, accelerating (the rules driver's test).
+
+    :param world: the driving env (``env.unwrapped``), after ``reset``.
+    """
+    ahead = next_intersection(world)
+    if ahead is None or not 0 < ahead.distance < LOOK_AHEAD:
+        return 0
+    config = world.config
+    acceleration = max(config.discrete_acc) if config.discrete else config.continuous_accel_range[1]  # [m/s^2]
+    return 2 if contesting_cars(world, ahead, float(world._simulation.ego.speed), acceleration) else 1
+
+
+class IntersectionLabel(gym.Wrapper):
+    """Adds ``info["intersection"]`` (:func:`intersection_label` of the observation returned with
+    it) to every ``reset`` and ``step`` of a ``sb3_cv_rl/Driving-v0`` env. About 20 us a step.
+
+    :raises ValueError: the env is not the driving world.
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        if not hasattr(env.unwrapped, "_simulation"):
+            raise ValueError(f"IntersectionLabel labels sb3_cv_rl/Driving-v0 envs, got {env}")
+        super().__init__(env)
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        observation, info = self.env.reset(**kwargs)
+        return observation, {**info, "intersection": intersection_label(self.env.unwrapped)}
+
+    def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        info = {**info, "intersection": intersection_label(self.env.unwrapped)}
+        return observation, reward, terminated, truncated, info

@@ -1,0 +1,86 @@
+"""A preset's ``auxiliary``: the training env labels every observation with what its simulator
+knows, and DQN's features also learn to predict the label (:class:`~sb3_cv_rl.policies.AuxiliaryDQN`).
+
+The preset entry is a mapping::
+
+    auxiliary:
+      label: intersection   # a name of LABELS
+      weight: 1.0           # the cross-entropy's weight beside the TD loss
+
+Only the training envs carry the label; evaluations and the saved policy do without it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import gymnasium as gym
+
+from sb3_cv_rl.errors import UsageError
+from sb3_cv_rl.keys import reject_unknown_keys
+
+
+class Label(NamedTuple):
+    """A label a training env can give: the wrapper that adds ``info[key]``, and its classes."""
+
+    key: str
+    classes: tuple[str, ...]
+    wrapper: Callable[[], Callable[[gym.Env], gym.Env]]  # imported when a run asks for it
+
+
+def _intersection_label() -> Callable[[gym.Env], gym.Env]:
+    from sb3_cv_rl.envs.driving.labels import IntersectionLabel
+
+    return IntersectionLabel
+
+
+#: The labels a preset may name. ``intersection``: the driving world's next intersection within
+#: 40 m, none / free / contested (:mod:`sb3_cv_rl.envs.driving.labels`).
+LABELS: dict[str, Label] = {"intersection": Label("intersection", ("none", "free", "contested"), _intersection_label)}
+
+
+@dataclass(frozen=True)
+class Auxiliary:
+    """A preset's ``auxiliary`` entry, checked."""
+
+    label: str
+    weight: float = 1.0
+
+    def learner_kwargs(self) -> dict[str, Any]:
+        """The :class:`~sb3_cv_rl.policies.AuxiliaryDQN` arguments these settings give."""
+        return {"aux_classes": len(LABELS[self.label].classes), "aux_weight": self.weight}
+
+    @property
+    def info_key(self) -> str:
+        return LABELS[self.label].key
+
+    def wrap(self, env: gym.Env) -> gym.Env:
+        """``env`` with the label in its ``info``.
+
+        :raises UsageError: the label's wrapper cannot label this env.
+        """
+        try:
+            return LABELS[self.label].wrapper()(env)
+        except ValueError as error:
+            raise UsageError(f"auxiliary.label={self.label!r}: {error}") from None
+
+
+def parse_auxiliary(value: Any) -> Auxiliary | None:
+    """A preset's ``auxiliary`` value: None (or absent) for none, else a mapping.
+
+    :raises UsageError: not a mapping, an unknown key or label, or a weight out of range.
+    """
+    if value is None:
+        return None
+    if not isinstance(value, dict):
+        raise UsageError(f"auxiliary must be a mapping (label, weight) or null, got {value!r}")
+    reject_unknown_keys(value, ["label", "weight"], "auxiliary key", "", error=UsageError)
+    label = value.get("label")
+    if label not in LABELS:
+        raise UsageError(f"auxiliary.label={label!r} is not a label; valid: {', '.join(LABELS)}")
+    weight = value.get("weight", Auxiliary.weight)
+    if isinstance(weight, bool) or not isinstance(weight, (int, float)) or not weight >= 0:
+        raise UsageError(f"auxiliary.weight must be a number >= 0, got {weight!r}")
+    return Auxiliary(label, float(weight))

@@ -1,0 +1,240 @@
+"""AuxiliaryDQN and its labels: the lean buffer keeps each observation's label, the loss adds
+the head's cross-entropy, the driving world's intersection label, and the preset's
+``auxiliary`` through train.py."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3.common.vec_env import DummyVecEnv
+from test_replay_buffer import SPACE, Counting
+
+import sb3_cv_rl  # noqa: F401
+from sb3_cv_rl.policies import LeanDictReplayBuffer
+
+
+class LabelledCounting(Counting):
+    """Counting, with ``info["step_class"]``: the step count of the observation returned, mod 4."""
+
+    def reset(self, *, seed=None, options=None):
+        obs, info = super().reset(seed=seed, options=options)
+        return obs, {**info, "step_class": self.t % 4}
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = super().step(action)
+        return obs, reward, terminated, truncated, {**info, "step_class": self.t % 4}
+
+
+def fill_labelled(buffer: LeanDictReplayBuffer, n_envs: int, steps: int) -> None:
+    envs = DummyVecEnv([lambda: gym.wrappers.TimeLimit(LabelledCounting(7), 7) for _ in range(n_envs)])
+    envs.seed(5)
+    obs = envs.reset()
+    rng = np.random.default_rng(1)
+    for _ in range(steps):
+        actions = rng.integers(0, 3, n_envs)
+        new_obs, rewards, dones, infos = envs.step(actions)
+        next_obs = {key: value.copy() for key, value in new_obs.items()}
+        for i in np.flatnonzero(dones):
+            for key in next_obs:
+                next_obs[key][i] = infos[i]["terminal_observation"][key]
+        buffer.add({k: v.copy() for k, v in obs.items()}, next_obs, actions.reshape(n_envs, 1), rewards, dones,
+                   infos)
+        obs = new_obs
+
+
+@pytest.mark.parametrize("n_envs", [1, 4])
+@pytest.mark.parametrize("steps", [30, 100])  # before and after the buffer wraps
+def test_every_sampled_observation_carries_its_own_label(n_envs, steps):
+    buffer = LeanDictReplayBuffer(40 * n_envs, SPACE, gym.spaces.Discrete(3), device="cpu", n_envs=n_envs,
+                                  label_key="step_class")
+    fill_labelled(buffer, n_envs, steps)
+    samples = buffer.sample(500)
+    t = np.rint(samples.observations["vector"][:, 1].numpy() * 10).astype(int)
+    labels = samples.labels.numpy()
+    assert ((t == 0) == (labels == -1)).all()  # an episode's first observation: unknown
+    assert (labels[t > 0] == t[t > 0] % 4).all()
+    assert (t > 0).sum() > 300 and (t == 0).any()
+
+
+def test_a_buffer_without_label_key_samples_sb3s_tuple_and_a_bad_label_is_refused():
+    from stable_baselines3.common.type_aliases import DictReplayBufferSamples
+
+    buffer = LeanDictReplayBuffer(50, SPACE, gym.spaces.Discrete(3), device="cpu")
+    fill_labelled(buffer, 1, 20)
+    assert type(buffer.sample(4)) is DictReplayBufferSamples
+    labelled = LeanDictReplayBuffer(50, SPACE, gym.spaces.Discrete(3), device="cpu", label_key="step_class")
+    obs = {key: np.zeros((1, *space.shape), space.dtype) for key, space in SPACE.spaces.items()}
+    with pytest.raises(ValueError, match="step_class"):
+        labelled.add(obs, obs, np.zeros((1, 1)), np.zeros(1), np.zeros(1), [{"step_class": 0.5}])
+
+
+class SideLabel(gym.Wrapper):
+    """SmallDictEnv with ``info["side"]``: the bright half of the image returned (0 left, 1 right)."""
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        return obs, {**info, "side": self.env.unwrapped._side}
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, reward, terminated, truncated, {**info, "side": self.env.unwrapped._side}
+
+
+def aux_model(weight: float = 1.0, **kwargs):
+    from dict_env import SmallDictEnv
+
+    from sb3_cv_rl.policies import AuxiliaryDQN
+
+    vec_env = DummyVecEnv([lambda: SideLabel(SmallDictEnv(length=10))])
+    return AuxiliaryDQN("MultiInputPolicy", vec_env, aux_classes=2, aux_weight=weight, learning_rate=1e-3,
+                        buffer_size=500, learning_starts=64, batch_size=32, seed=0,
+                        replay_buffer_class=LeanDictReplayBuffer, replay_buffer_kwargs={"label_key": "side"},
+                        policy_kwargs=dict(net_arch=[16]), **kwargs)
+
+
+def test_the_loss_is_td_plus_the_weighted_cross_entropy_of_the_known_labels():
+    from sb3_cv_rl.policies import DoubleDQN
+
+    model = aux_model(weight=0.5)
+    model.learn(200)
+    batch = model.replay_buffer.sample(32)
+    batch = batch._replace(labels=th.where(th.arange(32) < 4, -1, batch.labels))  # 4 rows of unknown label
+    model.replay_buffer.sample = lambda n, env=None: batch
+    with th.no_grad():
+        got = model.batch_loss(32)
+        td = DoubleDQN.batch_loss(model, 32)
+        features = model.q_net.extract_features(batch.observations, model.q_net.features_extractor)
+        known = batch.labels >= 0
+        cross_entropy = th.nn.functional.cross_entropy(model.aux_head(features[known]), batch.labels[known])
+    th.testing.assert_close(got, td + 0.5 * cross_entropy)
+
+
+def test_the_cross_entropy_reaches_the_features_extractor():
+    model = aux_model()
+    model.learn(100)
+    batch = model.replay_buffer.sample(32)
+    model.replay_buffer.sample = lambda n, env=None: batch
+    parameters = list(model.q_net.features_extractor.parameters())
+    gradients = {}
+    for weight in (0.0, 1.0):
+        model.aux_weight = weight
+        gradients[weight] = th.autograd.grad(model.batch_loss(32), parameters)
+    assert any(not th.allclose(a, b) for a, b in zip(gradients[0.0], gradients[1.0], strict=True))
+
+
+@pytest.mark.parametrize("weight", [1.0, 0.0])
+def test_the_head_learns_the_label_the_image_shows_only_through_its_loss(weight):
+    model = aux_model(weight=weight, train_freq=1, gradient_steps=1)
+    with th.no_grad():  # a head that always says "left" to start with
+        model.aux_head.weight.zero_()
+        model.aux_head.bias.copy_(th.tensor([1.0, 0.0]))
+    model.learn(300)
+    model.progress_figures()  # the counts so far, while the head learnt
+    model.train(20, batch_size=64)
+    figures = model.progress_figures()
+    assert set(figures) == {"aux accuracy", "recall 0", "recall 1"}
+    if weight > 0:
+        assert figures["aux accuracy"] >= 0.95
+    else:  # no gradient reaches the head: it still says "left"
+        assert figures["recall 0"] == 1.0 and figures["recall 1"] == 0.0
+    assert model.progress_figures() == {}  # read once
+
+
+def test_saves_load_with_plain_dqn_and_hold_no_head(tmp_path):
+    import zipfile
+
+    from stable_baselines3 import DQN
+
+    model = aux_model()
+    model.learn(150)
+    model.save(tmp_path / "model.zip")
+    with zipfile.ZipFile(tmp_path / "model.zip") as archive:
+        assert "aux_head" not in archive.read("data").decode()
+    loaded = DQN.load(tmp_path / "model.zip")
+    obs = model.get_env().reset()
+    assert loaded.predict(obs, deterministic=True)[0] == model.predict(obs, deterministic=True)[0]
+
+
+def test_a_buffer_without_labels_is_refused():
+    from dict_env import SmallDictEnv
+
+    from sb3_cv_rl.policies import AuxiliaryDQN
+
+    vec_env = DummyVecEnv([lambda: SmallDictEnv(length=10)])
+    with pytest.raises(ValueError, match="label_key"):
+        AuxiliaryDQN("MultiInputPolicy", vec_env, buffer_size=100)
+    with pytest.raises(ValueError, match="aux_classes"):
+        AuxiliaryDQN("MultiInputPolicy", vec_env, aux_classes=1, buffer_size=100)
+
+
+def test_the_intersection_label_is_what_the_rules_driver_slows_for():
+    from sb3_cv_rl.envs.driving.labels import IntersectionLabel
+    from sb3_cv_rl.envs.driving.rules_driver import CRUISE_SPEED, LOOK_AHEAD, RulesDriver, next_intersection
+
+    env = IntersectionLabel(gym.make("sb3_cv_rl/Driving-v0"))
+    driver = RulesDriver(env)
+    obs, info = env.reset(seed=3)
+    seen = []
+    for _ in range(1200):
+        speed = float(env.unwrapped._simulation.ego.speed)
+        reacts = driver.target_speed(speed) != (CRUISE_SPEED, False)
+        ahead = next_intersection(env.unwrapped)
+        assert (info["intersection"] == 2) == reacts
+        assert (info["intersection"] == 0) == (ahead is None or not 0 < ahead.distance < LOOK_AHEAD)
+        seen.append(info["intersection"])
+        obs, _, terminated, truncated, info = env.step(driver.predict(obs)[0])
+        if terminated or truncated:
+            obs, info = env.reset()
+    assert set(seen) == {0, 1, 2}
+    with pytest.raises(ValueError, match="Driving-v0"):
+        IntersectionLabel(gym.make("CartPole-v1"))
+
+
+def test_a_run_with_an_auxiliary_label_records_it_and_loads_with_dqn(tmp_path):
+    import yaml
+    from stable_baselines3 import DQN
+
+    from sb3_cv_rl.training.trainer import TrainSettings, plan_run, recorded_preset, train
+
+    auxiliary = {"label": "intersection", "weight": 0.5}
+    settings = TrainSettings(env_id="sb3_cv_rl/Driving-v0", timesteps=600, eval_episodes=1, output=str(tmp_path),
+                             progress=False, threads=1, checkpoint_every=300,
+                             hyperparams={"auxiliary": auxiliary, "learning_starts": 100, "eval_every": 0,
+                                          "choice_episodes": 0, "buffer_size": 1000})
+    summary = train(settings)
+    run_dir = Path(summary["run_dir"])
+    config = yaml.safe_load((run_dir / "config.yaml").read_text())
+    assert config["auxiliary"] == auxiliary
+    assert recorded_preset(config).auxiliary == plan_run(settings).preset.auxiliary  # what --resume reads
+    model = DQN.load(run_dir / "model.zip")
+    assert model.num_timesteps == 600
+
+
+def test_a_checkpoint_keeps_the_buffers_labels(tmp_path):
+    from sb3_cv_rl.training.checkpoints import load_replay_buffer, save_replay_buffer
+
+    buffer = LeanDictReplayBuffer(40, SPACE, gym.spaces.Discrete(3), device="cpu", label_key="step_class")
+    fill_labelled(buffer, 1, 30)
+    save_replay_buffer(buffer, tmp_path / "buffer.npz")
+    restored = LeanDictReplayBuffer(40, SPACE, gym.spaces.Discrete(3), device="cpu", label_key="step_class")
+    load_replay_buffer(restored, tmp_path / "buffer.npz")
+    # the filled slots; the next one's label goes with the last transition, which a resumed run
+    # ends (its first observation comes from reset)
+    np.testing.assert_array_equal(restored.labels[:30], buffer.labels[:30])
+    assert (buffer.labels[:30] >= 0).any()
+
+
+def test_the_progress_line_gives_the_learners_own_figures(tmp_path):
+    from types import SimpleNamespace
+
+    from sb3_cv_rl.training.callbacks import SaveProgress
+    from sb3_cv_rl.training.episode_log import EpisodeLog
+
+    progress = SaveProgress(EpisodeLog(), tmp_path / "progress.csv")
+    progress.model = SimpleNamespace(progress_figures=lambda: {"aux accuracy": 0.912, "recall 2": 0.5},
+                                     num_timesteps=0)
+    assert progress.status_line().endswith("| aux accuracy 0.91, recall 2 0.50")
