@@ -38,7 +38,7 @@ def intersection_label(world: Any) -> int:
 
 class IntersectionLabel(gym.Wrapper):
     """Adds ``info["intersection"]`` (:func:`intersection_label` of the observation returned with
-    it) to every ``reset`` and ``step`` of a ``sb3_cv_rl/Driving-v0`` env. About 20 us a step.
+    it) to every ``reset`` and ``step`` of a ``sb3_cv_rl/Driving-v0`` env.
 
     :raises ValueError: the env is not the driving world.
     """
