@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch as th
 from stable_baselines3.common.vec_env import DummyVecEnv
-from test_replay_buffer import SPACE, Counting
+from test_replay_buffer import SPACE, Counting, fill
 
 import sb3_cv_rl  # noqa: F401
 from sb3_cv_rl.policies import LeanDictReplayBuffer
@@ -30,20 +30,7 @@ class LabelledCounting(Counting):
 
 
 def fill_labelled(buffer: LeanDictReplayBuffer, n_envs: int, steps: int) -> None:
-    envs = DummyVecEnv([lambda: gym.wrappers.TimeLimit(LabelledCounting(7), 7) for _ in range(n_envs)])
-    envs.seed(5)
-    obs = envs.reset()
-    rng = np.random.default_rng(1)
-    for _ in range(steps):
-        actions = rng.integers(0, 3, n_envs)
-        new_obs, rewards, dones, infos = envs.step(actions)
-        next_obs = {key: value.copy() for key, value in new_obs.items()}
-        for i in np.flatnonzero(dones):
-            for key in next_obs:
-                next_obs[key][i] = infos[i]["terminal_observation"][key]
-        buffer.add({k: v.copy() for k, v in obs.items()}, next_obs, actions.reshape(n_envs, 1), rewards, dones,
-                   infos)
-        obs = new_obs
+    fill([buffer], n_envs, steps, env_class=LabelledCounting)
 
 
 @pytest.mark.parametrize("n_envs", [1, 4])
@@ -60,7 +47,7 @@ def test_every_sampled_observation_carries_its_own_label(n_envs, steps):
     assert (t > 0).sum() > 300 and (t == 0).any()
 
 
-def test_a_buffer_without_label_key_samples_sb3s_tuple_and_a_bad_label_is_refused():
+def test_a_buffer_without_label_key_samples_sb3s_tuple_and_bad_or_missing_labels_are_refused():
     from stable_baselines3.common.type_aliases import DictReplayBufferSamples
 
     buffer = LeanDictReplayBuffer(50, SPACE, gym.spaces.Discrete(3), device="cpu")
@@ -68,8 +55,10 @@ def test_a_buffer_without_label_key_samples_sb3s_tuple_and_a_bad_label_is_refuse
     assert type(buffer.sample(4)) is DictReplayBufferSamples
     labelled = LeanDictReplayBuffer(50, SPACE, gym.spaces.Discrete(3), device="cpu", label_key="step_class")
     obs = {key: np.zeros((1, *space.shape), space.dtype) for key, space in SPACE.spaces.items()}
-    with pytest.raises(ValueError, match="step_class"):
-        labelled.add(obs, obs, np.zeros((1, 1)), np.zeros(1), np.zeros(1), [{"step_class": 0.5}])
+    for infos, message in (([{"step_class": 0.5}], "must be an int"), ([{}], "has no 'step_class'")):
+        with pytest.raises(ValueError, match=message):
+            labelled.add(obs, obs, np.zeros((1, 1)), np.zeros(1), np.zeros(1), infos)
+        assert labelled.pos == 0  # nothing was stored
 
 
 class SideLabel(gym.Wrapper):
@@ -214,18 +203,21 @@ def test_a_run_with_an_auxiliary_label_records_it_and_loads_with_dqn(tmp_path):
     assert model.num_timesteps == 600
 
 
-def test_a_checkpoint_keeps_the_buffers_labels(tmp_path):
+@pytest.mark.parametrize("steps", [30, 100])  # before and after the buffer wraps
+def test_a_checkpoint_keeps_the_buffers_labels(tmp_path, steps):
     from sb3_cv_rl.training.checkpoints import load_replay_buffer, save_replay_buffer
 
     buffer = LeanDictReplayBuffer(40, SPACE, gym.spaces.Discrete(3), device="cpu", label_key="step_class")
-    fill_labelled(buffer, 1, 30)
+    fill_labelled(buffer, 1, steps)
     save_replay_buffer(buffer, tmp_path / "buffer.npz")
     restored = LeanDictReplayBuffer(40, SPACE, gym.spaces.Discrete(3), device="cpu", label_key="step_class")
     load_replay_buffer(restored, tmp_path / "buffer.npz")
-    # the filled slots; the next one's label goes with the last transition, which a resumed run
-    # ends (its first observation comes from reset)
-    np.testing.assert_array_equal(restored.labels[:30], buffer.labels[:30])
-    assert (buffer.labels[:30] >= 0).any()
+    filled = min(steps, 40)
+    np.testing.assert_array_equal(restored.labels[:filled], buffer.labels[:filled])
+    assert (buffer.labels[:filled] >= 0).any()
+    # a resumed run's first observation comes from reset: its label is unknown
+    fill_labelled(restored, 1, 1)
+    assert restored.labels[steps % 40, 0] == -1
 
 
 def test_the_progress_line_gives_the_learners_own_figures(tmp_path):

@@ -50,10 +50,10 @@ class Counting(gym.Env):
         return self._obs(), float(self.t + 0.5 * int(action)), terminated, truncated, {}
 
 
-def fill(buffers, n_envs: int, steps: int, max_steps: int = 7) -> None:
+def fill(buffers, n_envs: int, steps: int, max_steps: int = 7, env_class: type[Counting] = Counting) -> None:
     """Play ``steps`` vec steps and add each transition to every buffer as SB3's off-policy
     loop does (the final observation of a finished episode from ``terminal_observation``)."""
-    envs = DummyVecEnv([lambda i=i: gym.wrappers.TimeLimit(Counting(max_steps), max_steps) for i in range(n_envs)])
+    envs = DummyVecEnv([lambda: gym.wrappers.TimeLimit(env_class(max_steps), max_steps) for _ in range(n_envs)])
     envs.seed(3)
     obs = envs.reset()
     rng = np.random.default_rng(0)

@@ -50,14 +50,18 @@ class AuxiliaryDQN(DoubleDQN):
         super().__init__(*args, **kwargs)
 
     def _setup_model(self) -> None:
-        super()._setup_model()
-        buffer = self.replay_buffer
-        if not isinstance(buffer, LeanDictReplayBuffer) or buffer.label_key is None:
+        buffer_class = self.replay_buffer_class
+        if not (isinstance(buffer_class, type) and issubclass(buffer_class, LeanDictReplayBuffer)) \
+                or not (self.replay_buffer_kwargs or {}).get("label_key"):
+            name = getattr(buffer_class, "__name__", buffer_class)
             raise ValueError("AuxiliaryDQN learns from labelled transitions: use replay_buffer_class="
                              "LeanDictReplayBuffer with replay_buffer_kwargs={'label_key': KEY}, "
-                             f"got {type(buffer).__name__} with {self.replay_buffer_kwargs}")
+                             f"got {name} with {self.replay_buffer_kwargs}")
+        super()._setup_model()
         self.aux_head = nn.Linear(self.q_net.features_extractor.features_dim, self.aux_classes).to(self.device)
-        self.aux_optimizer = th.optim.Adam(self.aux_head.parameters(), lr=self.lr_schedule(1.0))
+        # the policy's optimiser class and arguments; train() keeps its rate on the schedule
+        self.aux_optimizer = self.policy.optimizer_class(  # type: ignore[call-arg]
+            self.aux_head.parameters(), lr=self.lr_schedule(1.0), **self.policy.optimizer_kwargs)
         self._confusion = th.zeros((self.aux_classes, self.aux_classes), dtype=th.int64)
 
     def _excluded_save_params(self) -> list[str]:
@@ -71,8 +75,7 @@ class AuxiliaryDQN(DoubleDQN):
         head's cross-entropy on its rows of known label."""
         batch = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
         features = self.q_net.extract_features(batch.observations, self.q_net.features_extractor)
-        values = th.gather(self.q_net.q_net(features), dim=1, index=batch.actions.long())
-        loss = F.smooth_l1_loss(values, self.td_targets(batch))
+        loss = self.td_loss(batch, self.q_net.q_net(features))
         labels = batch.labels  # type: ignore[union-attr]
         known = labels >= 0
         if not bool(known.any()):

@@ -28,20 +28,24 @@ class DoubleDQN(DQN):
             next_values = th.gather(self.q_net_target(batch.next_observations), dim=1, index=next_actions)
             return batch.rewards + (1 - batch.dones) * discounts * next_values
 
+    def td_loss(self, batch: Batch, q_values: th.Tensor) -> th.Tensor:
+        """Huber's loss on the TD errors of a sampled batch whose Q-values (N, n_actions) are
+        ``q_values``."""
+        return F.smooth_l1_loss(th.gather(q_values, dim=1, index=batch.actions.long()), self.td_targets(batch))
+
     def batch_loss(self, batch_size: int) -> th.Tensor:
         """The loss of one gradient step: Huber's on the TD errors of a sampled batch."""
         batch = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
-        values = th.gather(self.q_net(batch.observations), dim=1, index=batch.actions.long())
-        return F.smooth_l1_loss(values, self.td_targets(batch))
+        return self.td_loss(batch, self.q_net(batch.observations))
 
     def optimizers(self) -> list[th.optim.Optimizer]:
-        """The optimisers every gradient step steps: the policy's."""
+        """The optimisers every gradient step steps (all on the learning-rate schedule): the policy's."""
         return [self.policy.optimizer]
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         self.policy.set_training_mode(True)
-        self._update_learning_rate(self.policy.optimizer)
         optimizers, losses = self.optimizers(), []
+        self._update_learning_rate(optimizers)
         for _ in range(gradient_steps):
             loss = self.batch_loss(batch_size)
             losses.append(loss.item())

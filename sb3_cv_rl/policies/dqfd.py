@@ -23,7 +23,6 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.type_aliases import TrainFreq
 from stable_baselines3.common.utils import polyak_update
-from torch.nn import functional as F
 
 from sb3_cv_rl.policies.double_dqn import Batch, DoubleDQN
 
@@ -87,8 +86,8 @@ class DQfD(DoubleDQN):
             batch = concat_batches(own, batch)
         q_values = self.q_net(batch.observations)
         actions = batch.actions.long()
-        td_loss = F.smooth_l1_loss(th.gather(q_values, dim=1, index=actions), self.td_targets(batch))
-        return td_loss + self.margin_weight * large_margin_loss(q_values[-n_demo:], actions[-n_demo:], self.margin)
+        return self.td_loss(batch, q_values) + self.margin_weight * large_margin_loss(
+            q_values[-n_demo:], actions[-n_demo:], self.margin)
 
     def target_copy_every(self) -> int:
         """Gradient steps between two copies of the target network while ``learn`` trains: SB3

@@ -141,6 +141,7 @@ class LeanDictReplayBuffer(ReplayBuffer):
         infos: list[dict[str, Any]],
     ) -> None:
         pos, following = self.pos, (self.pos + 1) % self.buffer_size
+        labels = self._labels_of(infos) if self.labels is not None else None  # refused before anything is written
         for env in map(int, np.flatnonzero(self.has_final[pos])):
             del self.final_observations[(pos, env)]
         self.has_final[pos] = False
@@ -157,23 +158,26 @@ class LeanDictReplayBuffer(ReplayBuffer):
         self.dones[pos] = np.asarray(done)
         if self.handle_timeout_termination:
             self.timeouts[pos] = np.array([info.get("TimeLimit.truncated", False) for info in infos])
-        if self.label_key is not None and self.labels is not None:
-            self._add_labels(self.labels, pos, following, infos, self.label_key)
+        if self.labels is not None and labels is not None:
+            # slot pos kept the label of the previous step's next observation, which obs is,
+            # unless that step ended its episode: obs is then the next episode's first
+            self.labels[pos][self.dones[(pos - 1) % self.buffer_size] > 0] = -1
+            self.labels[following] = labels  # the next observations' labels go with their slot
         self.pos = following
         if self.pos == 0:
             self.full = True
 
-    def _add_labels(self, store: np.ndarray, pos: int, following: int, infos: list[dict[str, Any]], key: str
-                    ) -> None:
-        """The labels of the next observations go with their slot, ``following``. Slot ``pos``
-        kept the label of the previous step's next observation, which ``obs`` is, unless that
-        step ended its episode: ``obs`` is then the next episode's first, of unknown label."""
-        previous = (pos - 1) % self.buffer_size
-        store[pos][self.dones[previous] > 0] = -1
-        labels = [info.get(key, -1) for info in infos]
-        if any(isinstance(label, bool) or not isinstance(label, (int, np.integer)) or label < -1 for label in labels):
-            raise ValueError(f"info[{key!r}] must be an int >= 0 (or -1: unknown), got {labels}")
-        store[following] = labels
+    def _labels_of(self, infos: list[dict[str, Any]]) -> list[int]:
+        """``info[label_key]`` of every env, checked: an int from -1 (unknown) to 32767."""
+        key = str(self.label_key)
+        if any(key not in info for info in infos):
+            raise ValueError(f"the env's info has no {key!r}: LeanDictReplayBuffer(label_key={key!r}) needs an env "
+                             f"that labels its observations (e.g. the driving world's IntersectionLabel)")
+        labels = [info[key] for info in infos]
+        if any(isinstance(label, bool) or not isinstance(label, (int, np.integer)) or not -1 <= label < 2 ** 15
+               for label in labels):
+            raise ValueError(f"info[{key!r}] must be an int from 0 to 32767 (or -1: unknown), got {labels}")
+        return labels
 
     def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> DictReplayBufferSamples:  # type: ignore[override]
         env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
@@ -199,7 +203,7 @@ class LeanDictReplayBuffer(ReplayBuffer):
         if self.labels is None:
             return samples
         labels = th.as_tensor(self.labels[batch_inds, env_indices].astype(np.int64), device=self.device)
-        return LabelledSamples(*samples, labels=labels)  # type: ignore[return-value]
+        return LabelledSamples(**samples._asdict(), labels=labels)  # type: ignore[return-value]
 
     def _returns(self, batch_inds: np.ndarray, env_indices: np.ndarray, env: VecNormalize | None
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:

@@ -21,24 +21,26 @@ import gymnasium as gym
 from sb3_cv_rl.errors import UsageError
 from sb3_cv_rl.keys import reject_unknown_keys
 
+Wrapper = Callable[[gym.Env], gym.Env]
+
 
 class Label(NamedTuple):
-    """A label a training env can give: the wrapper that adds ``info[key]``, and its classes."""
+    """A label a training env can give in ``info[key]``: ``load()`` gives the wrapper that adds
+    it and the names of its classes (imported when a run asks for them)."""
 
     key: str
-    classes: tuple[str, ...]
-    wrapper: Callable[[], Callable[[gym.Env], gym.Env]]  # imported when a run asks for it
+    load: Callable[[], tuple[Wrapper, tuple[str, ...]]]
 
 
-def _intersection_label() -> Callable[[gym.Env], gym.Env]:
-    from sb3_cv_rl.envs.driving.labels import IntersectionLabel
+def _intersection_label() -> tuple[Wrapper, tuple[str, ...]]:
+    from sb3_cv_rl.envs.driving.labels import INTERSECTION_CLASSES, IntersectionLabel
 
-    return IntersectionLabel
+    return IntersectionLabel, INTERSECTION_CLASSES
 
 
 #: The labels a preset may name. ``intersection``: the driving world's next intersection within
 #: 40 m, none / free / contested (:mod:`sb3_cv_rl.envs.driving.labels`).
-LABELS: dict[str, Label] = {"intersection": Label("intersection", ("none", "free", "contested"), _intersection_label)}
+LABELS: dict[str, Label] = {"intersection": Label("intersection", _intersection_label)}
 
 
 @dataclass(frozen=True)
@@ -50,7 +52,7 @@ class Auxiliary:
 
     def learner_kwargs(self) -> dict[str, Any]:
         """The :class:`~sb3_cv_rl.policies.AuxiliaryDQN` arguments these settings give."""
-        return {"aux_classes": len(LABELS[self.label].classes), "aux_weight": self.weight}
+        return {"aux_classes": len(LABELS[self.label].load()[1]), "aux_weight": self.weight}
 
     @property
     def info_key(self) -> str:
@@ -62,7 +64,7 @@ class Auxiliary:
         :raises UsageError: the label's wrapper cannot label this env.
         """
         try:
-            return LABELS[self.label].wrapper()(env)
+            return LABELS[self.label].load()[0](env)
         except ValueError as error:
             raise UsageError(f"auxiliary.label={self.label!r}: {error}") from None
 

@@ -14,7 +14,7 @@ from typing import Any
 
 import gymnasium as gym
 
-from sb3_cv_rl.envs.driving.rules_driver import LOOK_AHEAD, contesting_cars, next_intersection
+from sb3_cv_rl.envs.driving.rules_driver import contested_ahead
 
 #: The classes of ``info["intersection"]``: no intersection of the route within ``LOOK_AHEAD``
 #: (40 m) ahead (or the ego is inside it), a free one, a contested one.
@@ -24,16 +24,15 @@ INTERSECTION_CLASSES = ("none", "free", "contested")
 def intersection_label(world: Any) -> int:
     """The class (an index of :data:`INTERSECTION_CLASSES`) of the route's next intersection:
     contested where a traffic car holds a conflicting connector or will ask for one less than
-    a second after the ego could be on its own, accelerating (the rules driver's test).
+    a second after the ego could be on its own, accelerating at the env's largest acceleration
+    (the rules driver's test, :func:`~sb3_cv_rl.envs.driving.rules_driver.contested_ahead`).
 
     :param world: the driving env (``env.unwrapped``), after ``reset``.
     """
-    ahead = next_intersection(world)
-    if ahead is None or not 0 < ahead.distance < LOOK_AHEAD:
-        return 0
     config = world.config
     acceleration = max(config.discrete_acc) if config.discrete else config.continuous_accel_range[1]  # [m/s^2]
-    return 2 if contesting_cars(world, ahead, float(world._simulation.ego.speed), acceleration) else 1
+    ahead, cars = contested_ahead(world, float(world._simulation.ego.speed), acceleration)
+    return 0 if ahead is None else 2 if cars else 1
 
 
 class IntersectionLabel(gym.Wrapper):

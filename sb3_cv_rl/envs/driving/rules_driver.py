@@ -88,6 +88,16 @@ def contesting_cars(world: Any, ahead: Intersection, speed: float, acceleration:
     return ahead.holders + coming
 
 
+def contested_ahead(world: Any, speed: float, acceleration: float) -> tuple[Intersection | None, list[int]]:
+    """The route's next intersection if it lies within ``LOOK_AHEAD`` (None otherwise, or while
+    the ego is on it), and the traffic cars that contest it (:func:`contesting_cars`) for an ego
+    at ``speed`` that could accelerate at ``acceleration``: what the rules driver watches."""
+    ahead = next_intersection(world)
+    if ahead is None or not 0 < ahead.distance < LOOK_AHEAD:
+        return None, []
+    return ahead, contesting_cars(world, ahead, speed, acceleration)
+
+
 class RulesDriver:
     """``predict`` of the rules driver, SB3's signature: the discrete action for an observation
     whose ``state`` key is the driving world's state vector (the intersections come from the
@@ -115,10 +125,11 @@ class RulesDriver:
 
     def target_speed(self, speed: float) -> tuple[float, bool]:
         """The speed to hold for the intersection ahead, and whether to brake for it now."""
-        ahead = next_intersection(self.world) if self.intersections else None
-        if ahead is None or not 0 < ahead.distance < LOOK_AHEAD:
+        if not self.intersections:
             return CRUISE_SPEED, False
-        cars = contesting_cars(self.world, ahead, speed, self.acceleration)
+        ahead, cars = contested_ahead(self.world, speed, self.acceleration)
+        if ahead is None:
+            return CRUISE_SPEED, False
         if self.sees is not None and cars:
             cars = self.sees(cars)
         if not cars:
