@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterable
+from typing import Any
 
 
 def reject_unknown_keys(given: Iterable[str], valid: Iterable[str], what: str, context: str = "",
@@ -18,3 +19,18 @@ def reject_unknown_keys(given: Iterable[str], valid: Iterable[str], what: str, c
     unknown = sorted(key for key in given if key not in accepted)
     if unknown:
         raise error(f"unknown {what}(s) {', '.join(unknown)}{context}; valid keys: {', '.join(valid)}")
+
+
+def preset_mapping(value: Any, name: str, fields: Iterable[str], error: type[Exception] = ValueError
+                   ) -> dict[str, Any] | None:
+    """A preset key whose value is None (off) or a mapping of ``fields``: the mapping, checked.
+
+    :raises error: ``value`` is neither, or names a key not among ``fields``.
+    """
+    if value is None:
+        return None
+    fields = list(fields)
+    if not isinstance(value, dict):
+        raise error(f"{name} must be a mapping ({', '.join(fields)}) or null, got {value!r}")
+    reject_unknown_keys(value, fields, f"{name} key", "", error=error)
+    return value

@@ -19,7 +19,7 @@ from typing import Any, NamedTuple
 import gymnasium as gym
 
 from sb3_cv_rl.errors import UsageError
-from sb3_cv_rl.keys import reject_unknown_keys
+from sb3_cv_rl.keys import preset_mapping
 
 Wrapper = Callable[[gym.Env], gym.Env]
 
@@ -74,11 +74,9 @@ def parse_auxiliary(value: Any) -> Auxiliary | None:
 
     :raises UsageError: not a mapping, an unknown key or label, or a weight out of range.
     """
+    value = preset_mapping(value, "auxiliary", ("label", "weight"), error=UsageError)
     if value is None:
         return None
-    if not isinstance(value, dict):
-        raise UsageError(f"auxiliary must be a mapping (label, weight) or null, got {value!r}")
-    reject_unknown_keys(value, ["label", "weight"], "auxiliary key", "", error=UsageError)
     label = value.get("label")
     if label not in LABELS:
         raise UsageError(f"auxiliary.label={label!r} is not a label; valid: {', '.join(LABELS)}")

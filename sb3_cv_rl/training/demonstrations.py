@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from sb3_cv_rl.errors import UsageError
-from sb3_cv_rl.keys import reject_unknown_keys
+from sb3_cv_rl.keys import preset_mapping
 
 
 def _rules_driver() -> Any:
@@ -68,12 +68,10 @@ def parse_demonstrations(value: Any) -> Demonstrations | None:
 
     :raises UsageError: not a mapping, an unknown key or teacher, or a value out of range.
     """
+    fields = ("teacher", "steps", "pretrain_steps", "fraction", "margin", "margin_weight")
+    value = preset_mapping(value, "demonstrations", fields, error=UsageError)
     if value is None:
         return None
-    if not isinstance(value, dict):
-        raise UsageError(f"demonstrations must be a mapping (teacher, steps, ...) or null, got {value!r}")
-    fields = ("teacher", "steps", "pretrain_steps", "fraction", "margin", "margin_weight")
-    reject_unknown_keys(value, list(fields), "demonstrations key", "", error=UsageError)
     teacher = value.get("teacher")
     if teacher not in TEACHERS:
         raise UsageError(f"demonstrations.teacher={teacher!r} is not a teacher; valid: {', '.join(TEACHERS)}")
