@@ -36,6 +36,7 @@ evaluation seeds for
               a cross-entropy of weight 1 beside the TD loss (AuxiliaryDQN); the label is given
               at training time only
   aux-0.1     aux with the cross-entropy at weight 0.1
+  aux-0.01    aux at weight 0.01, where the TD loss (of rewards scaled by 0.01) is not outweighed
 
 Every DQN agent is train.py's preset for the env with only the named change, trained through
 ``train()`` (run folders under --output), then evaluated on 20 episodes seeded 10,000 + seed.
@@ -99,9 +100,10 @@ AGENTS["dqfd-lidar-40m"] = (AGENTS["lidar-40m"][0], AGENTS["dqfd"][1])
 AGENTS["dqfd-visible-lidar-40m"] = (AGENTS["lidar-40m"][0], {
     **AGENTS["dqfd"][1], "demonstrations": {**AGENTS["dqfd"][1]["demonstrations"], "teacher": "rules-visible"}})
 #: multi whose features also learn to predict whether the intersection ahead is contested
-#: (AuxiliaryDQN, the simulator's label at training time only), at two weights of that loss.
+#: (AuxiliaryDQN, the simulator's label at training time only), at three weights of that loss.
 AGENTS["aux"] = ({}, {"auxiliary": {"label": "intersection", "weight": 1.0}})
 AGENTS["aux-0.1"] = ({}, {"auxiliary": {"label": "intersection", "weight": 0.1}})
+AGENTS["aux-0.01"] = ({}, {"auxiliary": {"label": "intersection", "weight": 0.01}})
 DRIVERS = ["random", "rules", "rules-visible", "cruise"]  # no training
 NAMES = [*DRIVERS, *AGENTS]
 
