@@ -141,7 +141,12 @@ class LeanDictReplayBuffer(ReplayBuffer):
         infos: list[dict[str, Any]],
     ) -> None:
         pos, following = self.pos, (self.pos + 1) % self.buffer_size
-        labels = self._labels_of(infos) if self.labels is not None else None  # refused before anything is written
+        if self.labels is not None:
+            labels = self._labels_of(infos)  # refused before anything is written
+            # slot pos kept the label of the previous step's next observation, which obs is,
+            # unless that step ended its episode: obs is then the next episode's first
+            self.labels[pos][self.dones[(pos - 1) % self.buffer_size] > 0] = -1
+            self.labels[following] = labels  # the next observations' labels go with their slot
         for env in map(int, np.flatnonzero(self.has_final[pos])):
             del self.final_observations[(pos, env)]
         self.has_final[pos] = False
@@ -158,11 +163,6 @@ class LeanDictReplayBuffer(ReplayBuffer):
         self.dones[pos] = np.asarray(done)
         if self.handle_timeout_termination:
             self.timeouts[pos] = np.array([info.get("TimeLimit.truncated", False) for info in infos])
-        if self.labels is not None and labels is not None:
-            # slot pos kept the label of the previous step's next observation, which obs is,
-            # unless that step ended its episode: obs is then the next episode's first
-            self.labels[pos][self.dones[(pos - 1) % self.buffer_size] > 0] = -1
-            self.labels[following] = labels  # the next observations' labels go with their slot
         self.pos = following
         if self.pos == 0:
             self.full = True
