@@ -37,6 +37,11 @@ evaluation seeds for
               at training time only
   aux-0.1     aux with the cross-entropy at weight 0.1
   aux-0.01    aux at weight 0.01, where the TD loss (of rewards scaled by 0.01) is not outweighed
+  teacher-visible  multi whose Q-values also learn to rank first, on every state its own drives
+              visit, the action rules-visible would take there (AuxiliaryDQN with the teacher's
+              action as the label, DQfD's large-margin loss 0.8 at weight 1; as in DAgger, the
+              teacher labels the learner's states); the label is given at training time only
+  teacher     teacher-visible labelled by rules, which also sees the cars the images hide
 
 Every DQN agent is train.py's preset for the env with only the named change, trained through
 ``train()`` (run folders under --output), then evaluated on 20 episodes seeded 10,000 + seed.
@@ -104,6 +109,10 @@ AGENTS["dqfd-visible-lidar-40m"] = (AGENTS["lidar-40m"][0], {
 AGENTS["aux"] = ({}, {"auxiliary": {"label": "intersection", "weight": 1.0}})
 AGENTS["aux-0.1"] = ({}, {"auxiliary": {"label": "intersection", "weight": 0.1}})
 AGENTS["aux-0.01"] = ({}, {"auxiliary": {"label": "intersection", "weight": 0.01}})
+#: multi taught on its own states the action a teacher would take there (a large margin on the
+#: Q-values, AuxiliaryDQN with an action label).
+AGENTS["teacher-visible"] = ({}, {"auxiliary": {"label": "rules-visible-action", "weight": 1.0}})
+AGENTS["teacher"] = ({}, {"auxiliary": {"label": "rules-action", "weight": 1.0}})
 DRIVERS = ["random", "rules", "rules-visible", "cruise"]  # no training
 NAMES = [*DRIVERS, *AGENTS]
 

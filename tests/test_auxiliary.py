@@ -1,6 +1,7 @@
 """AuxiliaryDQN and its labels: the lean buffer keeps each observation's label, the loss adds
-the head's cross-entropy, the driving world's intersection label, and the preset's
-``auxiliary`` through train.py."""
+the head's cross-entropy (or, for a teacher's actions, the large margin on the Q-values), the
+driving world's intersection and teacher-action labels, and the preset's ``auxiliary`` through
+train.py."""
 
 from __future__ import annotations
 
@@ -73,15 +74,34 @@ class SideLabel(gym.Wrapper):
         return obs, reward, terminated, truncated, {**info, "side": self.env.unwrapped._side}
 
 
-def aux_model(weight: float = 1.0, **kwargs):
+class WrongSideTeacher(gym.Wrapper):
+    """SmallDictEnv with ``info["teacher"]``: the action a teacher takes, the dark side of the
+    image returned (the reward is for the bright side)."""
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        return obs, {**info, "teacher": 1 - self.env.unwrapped._side}
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, reward, terminated, truncated, {**info, "teacher": 1 - self.env.unwrapped._side}
+
+
+def aux_model(weight: float = 1.0, teacher: bool = False, **kwargs):
+    """AuxiliaryDQN on SmallDictEnv: the bright side as a class label, or (``teacher``) the dark
+    side as a teacher's action."""
     from dict_env import SmallDictEnv
 
     from sb3_cv_rl.policies import AuxiliaryDQN
 
-    vec_env = DummyVecEnv([lambda: SideLabel(SmallDictEnv(length=10))])
-    return AuxiliaryDQN("MultiInputPolicy", vec_env, aux_classes=2, aux_weight=weight, learning_rate=1e-3,
+    wrapper, key = (WrongSideTeacher, "teacher") if teacher else (SideLabel, "side")
+    vec_env = DummyVecEnv([lambda: wrapper(SmallDictEnv(length=10))])
+    if teacher:
+        kwargs = {"aux_loss": "large_margin", "aux_margin": 0.5, **kwargs}
+    kwargs = {"aux_classes": 2, **kwargs}
+    return AuxiliaryDQN("MultiInputPolicy", vec_env, aux_weight=weight, learning_rate=1e-3,
                         buffer_size=500, learning_starts=64, batch_size=32, seed=0,
-                        replay_buffer_class=LeanDictReplayBuffer, replay_buffer_kwargs={"label_key": "side"},
+                        replay_buffer_class=LeanDictReplayBuffer, replay_buffer_kwargs={"label_key": key},
                         policy_kwargs=dict(net_arch=[16]), **kwargs)
 
 
@@ -131,6 +151,50 @@ def test_the_head_learns_the_label_the_image_shows_only_through_its_loss(weight)
     else:  # no gradient reaches the head: it still says "left"
         assert figures["recall 0"] == 1.0 and figures["recall 1"] == 0.0
     assert model.progress_figures() == {}  # read once
+
+
+def test_with_action_labels_the_loss_is_td_plus_the_weighted_large_margin_and_there_is_no_head():
+    from sb3_cv_rl.policies import DoubleDQN
+    from sb3_cv_rl.policies.dqfd import large_margin_loss
+
+    model = aux_model(weight=0.5, teacher=True)
+    assert model.aux_head is None and model.optimizers() == [model.policy.optimizer]
+    model.learn(200)
+    batch = model.replay_buffer.sample(32)
+    batch = batch._replace(labels=th.where(th.arange(32) < 4, -1, batch.labels))  # 4 rows of unknown label
+    model.replay_buffer.sample = lambda n, env=None: batch
+    with th.no_grad():
+        got = model.batch_loss(32)
+        td = DoubleDQN.batch_loss(model, 32)
+        known = batch.labels >= 0
+        margin = large_margin_loss(model.q_net(batch.observations)[known], batch.labels[known].unsqueeze(1), 0.5)
+    assert float(margin) > 0
+    th.testing.assert_close(got, td + 0.5 * margin)
+
+
+@pytest.mark.parametrize("weight", [2.0, 0.0])
+def test_action_labels_make_the_teachers_action_the_greedy_one_only_through_their_loss(weight):
+    # the teacher picks the dark side, the reward is for the bright one: the margin must win
+    model = aux_model(weight=weight, teacher=True, train_freq=1, gradient_steps=1)
+    model.learn(400)
+    model.progress_figures()
+    model.train(20, batch_size=64)
+    figures = model.progress_figures()
+    assert set(figures) == {"teacher agreement"}
+    obs = model.get_env().reset()
+    dark_side = 1 - model.get_env().envs[0].unwrapped._side
+    if weight > 0:
+        assert figures["teacher agreement"] >= 0.95
+        assert model.predict(obs, deterministic=True)[0][0] == dark_side
+    else:
+        assert figures["teacher agreement"] < 0.8
+
+
+def test_action_labels_need_one_class_per_action_and_the_loss_must_be_known():
+    for kwargs, message in (({"aux_classes": 3}, "must be the env's 2 actions"), ({"aux_loss": "hinge"}, "aux_loss"),
+                            ({"aux_margin": -1.0}, "aux_margin")):
+        with pytest.raises(ValueError, match=message):
+            aux_model(teacher=True, **kwargs)
 
 
 def test_saves_load_with_plain_dqn_and_hold_no_head(tmp_path):
@@ -183,13 +247,37 @@ def test_the_intersection_label_is_what_the_rules_driver_slows_for():
         IntersectionLabel(gym.make("CartPole-v1"))
 
 
-def test_a_run_with_an_auxiliary_label_records_it_and_loads_with_dqn(tmp_path):
+def test_the_teacher_action_label_is_the_teachers_action_on_the_observation_returned():
+    from sb3_cv_rl.envs.driving.labels import ACTION_CLASSES, TeacherAction
+    from sb3_cv_rl.envs.driving.rules_driver import RulesDriver
+
+    env = TeacherAction(gym.make("sb3_cv_rl/Driving-v0"))
+    driver = RulesDriver(env)
+    obs, info = env.reset(seed=3)
+    rng = np.random.default_rng(0)
+    seen = []
+    for _ in range(600):
+        assert info["teacher_action"] == driver.predict(obs)[0]
+        seen.append(info["teacher_action"])
+        action = int(rng.integers(9)) if rng.random() < 0.3 else info["teacher_action"]  # not only its own drive
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            obs, info = env.reset()
+    assert len(set(seen)) >= 4 and all(0 <= action < len(ACTION_CLASSES) for action in seen)
+    with pytest.raises(ValueError, match="'state' key"):
+        TeacherAction(gym.make("sb3_cv_rl/Driving-v0", observations=("camera", "lidar")))
+    with pytest.raises(ValueError, match="Driving-v0"):
+        TeacherAction(gym.make("CartPole-v1"))
+
+
+@pytest.mark.parametrize("auxiliary", [{"label": "intersection", "weight": 0.5},
+                                       {"label": "rules-visible-action", "weight": 0.5, "margin": 0.3}])
+def test_a_run_with_an_auxiliary_label_records_it_and_loads_with_dqn(tmp_path, auxiliary):
     import yaml
     from stable_baselines3 import DQN
 
     from sb3_cv_rl.training.trainer import TrainSettings, plan_run, recorded_preset, train
 
-    auxiliary = {"label": "intersection", "weight": 0.5}
     settings = TrainSettings(env_id="sb3_cv_rl/Driving-v0", timesteps=600, eval_episodes=1, output=str(tmp_path),
                              progress=False, threads=1, checkpoint_every=300,
                              hyperparams={"auxiliary": auxiliary, "learning_starts": 100, "eval_every": 0,
@@ -199,6 +287,8 @@ def test_a_run_with_an_auxiliary_label_records_it_and_loads_with_dqn(tmp_path):
     config = yaml.safe_load((run_dir / "config.yaml").read_text())
     assert config["auxiliary"] == auxiliary
     assert recorded_preset(config).auxiliary == plan_run(settings).preset.auxiliary  # what --resume reads
+    if "margin" in auxiliary:
+        assert plan_run(settings).preset.auxiliary.learner_kwargs()["aux_margin"] == 0.3
     model = DQN.load(run_dir / "model.zip")
     assert model.num_timesteps == 600
 

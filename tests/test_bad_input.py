@@ -166,8 +166,10 @@ def test_bad_demonstrations_are_refused_before_anything_is_written(capsys, tmp_p
 
 
 @pytest.mark.parametrize(("value", "fragment"), [
-    ("{label: lane}", "auxiliary.label='lane' is not a label; valid: intersection"),
+    ("{label: lane}", "auxiliary.label='lane' is not a label; valid: intersection, rules-action"),
     ("{label: intersection, weight: -1}", "auxiliary.weight must be a number >= 0"),
+    ("{label: rules-action, margin: -1}", "auxiliary.margin must be a number >= 0"),
+    ("{label: intersection, margin: 0.5}", "auxiliary.margin is for action labels (rules-action, "),
     ("{label: intersection, size: 3}", "auxiliary key"),
     ("intersection", "auxiliary must be a mapping"),
 ])
@@ -180,6 +182,10 @@ def test_an_auxiliary_label_the_env_cannot_give_or_beside_demonstrations_is_refu
     check_usage_error(capsys, tmp_path, TRAIN + ["--env", "CartPole-v1", "--output", str(tmp_path / "out"),
                                                  "--hyperparams", "auxiliary={label: intersection}"],
                       "auxiliary.label='intersection'", "labels sb3_cv_rl/Driving-v0 envs")
+    check_usage_error(capsys, tmp_path, TRAIN + ["--env", "sb3_cv_rl/Driving-v0", "--output", str(tmp_path / "out"),
+                                                 "--env-kwargs", "observations=[camera, lidar]",
+                                                 "--hyperparams", "auxiliary={label: rules-visible-action}"],
+                      "auxiliary.label='rules-visible-action'", "'state' key")
     check_usage_error(capsys, tmp_path, TRAIN + ["--env", "sb3_cv_rl/Driving-v0", "--output", str(tmp_path / "out"),
                                                  "--hyperparams", "auxiliary={label: intersection}",
                                                  "demonstrations={teacher: rules, steps: 100}"],

@@ -14,6 +14,16 @@ output predicts the label, and its cross-entropy is added to the TD loss,
 The head is not part of the policy: the policy acts without labels, and the saved model is
 SB3's ``DQN`` zip (``DQN.load`` reads it). The head is not saved either: a resumed run starts
 a fresh one.
+
+Where the label is an action, the one a teacher would take in the observed state
+(:class:`~sb3_cv_rl.envs.driving.labels.TeacherAction`), ``aux_loss="large_margin"`` needs no
+head: DQfD's large-margin loss (:func:`~sb3_cv_rl.policies.dqfd.large_margin_loss`) pushes the
+teacher's action above every other on the Q-values themselves,
+
+    L = Huber(TD) + aux_weight * J_E(Q(s), label(s)),
+
+on every labelled state the learner's own drives visit (the teacher labels them as the learner
+drives, as in DAgger, Ross et al. 2011), where DQfD has it on the teacher's drives alone.
 """
 
 from __future__ import annotations
@@ -25,7 +35,10 @@ from torch import nn
 from torch.nn import functional as F
 
 from sb3_cv_rl.policies.double_dqn import DoubleDQN
+from sb3_cv_rl.policies.dqfd import large_margin_loss
 from sb3_cv_rl.policies.replay_buffer import LeanDictReplayBuffer
+
+AUX_LOSSES = ("cross_entropy", "large_margin")
 
 
 class AuxiliaryDQN(DoubleDQN):
@@ -35,18 +48,27 @@ class AuxiliaryDQN(DoubleDQN):
     ``replay_buffer_kwargs=dict(label_key=KEY)``, on an env whose ``info[KEY]`` is the label
     of the observation returned with it. Rows of unknown label (-1) add no auxiliary loss.
 
-    :param aux_classes: the number of label classes (labels are 0 .. aux_classes - 1).
-    :param aux_weight: the cross-entropy's weight beside the TD loss (in the learner's reward
+    :param aux_classes: the number of label classes (labels are 0 .. aux_classes - 1); with
+        ``aux_loss="large_margin"``, the number of actions.
+    :param aux_weight: the auxiliary loss's weight beside the TD loss (in the learner's reward
         units: with ``reward_scale`` the TD loss is of scaled rewards).
+    :param aux_loss: ``"cross_entropy"``: a linear head on the features predicts the label;
+        ``"large_margin"``: the labels are a teacher's actions, ranked first on the Q-values.
+    :param aux_margin: the large margin ``l``, in the Q-values' units (``"large_margin"`` only).
     Every other argument is SB3 ``DQN``'s.
     """
 
-    def __init__(self, *args: Any, aux_classes: int = 3, aux_weight: float = 1.0, **kwargs: Any) -> None:
+    def __init__(self, *args: Any, aux_classes: int = 3, aux_weight: float = 1.0, aux_loss: str = "cross_entropy",
+                 aux_margin: float = 0.8, **kwargs: Any) -> None:
         if isinstance(aux_classes, bool) or not isinstance(aux_classes, int) or aux_classes < 2:
             raise ValueError(f"aux_classes={aux_classes!r}: expected an int >= 2")
-        if isinstance(aux_weight, bool) or not isinstance(aux_weight, (int, float)) or not aux_weight >= 0:
-            raise ValueError(f"aux_weight={aux_weight!r}: expected a number >= 0")
-        self.aux_classes, self.aux_weight = aux_classes, float(aux_weight)
+        for name, value in (("aux_weight", aux_weight), ("aux_margin", aux_margin)):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
+                raise ValueError(f"{name}={value!r}: expected a number >= 0")
+        if aux_loss not in AUX_LOSSES:
+            raise ValueError(f"aux_loss={aux_loss!r}: expected one of {', '.join(AUX_LOSSES)}")
+        self.aux_classes, self.aux_weight, self.aux_loss, self.aux_margin = \
+            aux_classes, float(aux_weight), aux_loss, float(aux_margin)
         super().__init__(*args, **kwargs)
 
     def _setup_model(self) -> None:
@@ -57,47 +79,65 @@ class AuxiliaryDQN(DoubleDQN):
             raise ValueError("AuxiliaryDQN learns from labelled transitions: use replay_buffer_class="
                              "LeanDictReplayBuffer with replay_buffer_kwargs={'label_key': KEY}, "
                              f"got {name} with {self.replay_buffer_kwargs}")
+        n_actions = int(getattr(self.action_space, "n", 0))
+        if self.aux_loss == "large_margin" and self.aux_classes != n_actions:
+            raise ValueError(f"aux_loss='large_margin' labels are actions: aux_classes={self.aux_classes} "
+                             f"must be the env's {n_actions} actions")
         super()._setup_model()
-        self.aux_head = nn.Linear(self.q_net.features_extractor.features_dim, self.aux_classes).to(self.device)
-        # the policy's optimiser class and arguments; train() keeps its rate on the schedule
-        self.aux_optimizer = self.policy.optimizer_class(  # type: ignore[call-arg]
-            self.aux_head.parameters(), lr=self.lr_schedule(1.0), **self.policy.optimizer_kwargs)
+        self.aux_head: nn.Linear | None = None
+        self.aux_optimizer: th.optim.Optimizer | None = None
+        if self.aux_loss == "cross_entropy":
+            self.aux_head = nn.Linear(self.q_net.features_extractor.features_dim, self.aux_classes).to(self.device)
+            # the policy's optimiser class and arguments; train() keeps its rate on the schedule
+            self.aux_optimizer = self.policy.optimizer_class(  # type: ignore[call-arg]
+                self.aux_head.parameters(), lr=self.lr_schedule(1.0), **self.policy.optimizer_kwargs)
         self._confusion = th.zeros((self.aux_classes, self.aux_classes), dtype=th.int64)
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "aux_head", "aux_optimizer", "_confusion"]
 
     def optimizers(self) -> list[th.optim.Optimizer]:
-        return [*super().optimizers(), self.aux_optimizer]
+        return [*super().optimizers(), *([] if self.aux_optimizer is None else [self.aux_optimizer])]
 
     def batch_loss(self, batch_size: int) -> th.Tensor:
         """Huber's loss on the TD errors of a sampled batch, plus ``aux_weight`` times the
-        head's cross-entropy on its rows of known label."""
+        auxiliary loss on its rows of known label: the head's cross-entropy, or the large
+        margin of the labelled actions on the Q-values."""
         batch = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
         features = self.q_net.extract_features(batch.observations, self.q_net.features_extractor)
-        loss = self.td_loss(batch, self.q_net.q_net(features))
+        q_values = self.q_net.q_net(features)
+        loss = self.td_loss(batch, q_values)
         labels = batch.labels  # type: ignore[union-attr]
         known = labels >= 0
         if not bool(known.any()):
             return loss
         if int(labels.max()) >= self.aux_classes:
             raise ValueError(f"a label {int(labels.max())} is out of range for aux_classes={self.aux_classes}")
-        logits, labels = self.aux_head(features[known]), labels[known]
-        aux_loss = F.cross_entropy(logits, labels)
-        with th.no_grad():  # rows: the label, columns: the head's prediction
-            pairs = labels * self.aux_classes + logits.argmax(dim=1)
+        labels = labels[known]
+        if self.aux_head is None:  # the labels are actions
+            predicted = q_values[known]
+            aux_loss = large_margin_loss(predicted, labels.unsqueeze(1), self.aux_margin)
+        else:
+            predicted = self.aux_head(features[known])
+            aux_loss = F.cross_entropy(predicted, labels)
+        with th.no_grad():  # rows: the label, columns: the prediction (the head's or the greedy action)
+            pairs = labels * self.aux_classes + predicted.argmax(dim=1)
             self._confusion += th.bincount(pairs, minlength=self.aux_classes ** 2).view(self.aux_classes, -1).cpu()
         return loss + self.aux_weight * aux_loss
 
     def progress_figures(self) -> dict[str, float]:
-        """How well the head has predicted the labels of its batches since the last call: the
-        accuracy and each class's recall (the share of its rows predicted as it), for the
-        training's progress line. Resets the counts."""
+        """How well the head (or, for action labels, the greedy action) has predicted the labels
+        of its batches since the last call: the accuracy and each class's recall (the share of
+        its rows predicted as it; for action labels only the accuracy, the agreement with the
+        teacher), for the training's progress line. Resets the counts."""
         confusion, self._confusion = self._confusion, th.zeros_like(self._confusion)
         rows = confusion.sum(dim=1)
         if int(rows.sum()) == 0:
             return {}
-        figures = {"aux accuracy": float(confusion.diag().sum() / rows.sum())}
+        accuracy = float(confusion.diag().sum() / rows.sum())
+        if self.aux_head is None:
+            return {"teacher agreement": accuracy}
+        figures = {"aux accuracy": accuracy}
         for label in th.nonzero(rows).flatten().tolist():
             figures[f"recall {label}"] = float(confusion[label, label] / rows[label])
         return figures

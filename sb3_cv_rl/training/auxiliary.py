@@ -5,31 +5,40 @@ The preset entry is a mapping::
 
     auxiliary:
       label: intersection   # a name of LABELS
-      weight: 1.0           # the cross-entropy's weight beside the TD loss
+      weight: 1.0           # the auxiliary loss's weight beside the TD loss
+      margin: 0.8           # action labels only: the large margin, in the learner's reward units
 
-Only the training envs carry the label; evaluations and the saved policy do without it.
+A class label (``intersection``) is predicted by a head on the features (its cross-entropy);
+an action label (``rules-action``, ``rules-visible-action``: what that teacher would do in the
+observed state) is ranked first on the Q-values by DQfD's large-margin loss. Only the training
+envs carry the label; evaluations and the saved policy do without it.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import Any, NamedTuple
 
 import gymnasium as gym
 
 from sb3_cv_rl.errors import UsageError
 from sb3_cv_rl.keys import preset_mapping
+from sb3_cv_rl.training.demonstrations import TEACHERS, Demonstrations
 
 Wrapper = Callable[[gym.Env], gym.Env]
+#: The large margin of an action label where the preset gives none: ``demonstrations``' default.
+DEFAULT_MARGIN = Demonstrations.margin
 
 
 class Label(NamedTuple):
     """A label a training env can give in ``info[key]``: ``load()`` gives the wrapper that adds
-    it and the names of its classes (imported when a run asks for them)."""
+    it and the names of its classes (imported when a run asks for them); ``loss`` is the
+    :class:`~sb3_cv_rl.policies.AuxiliaryDQN` loss it takes (``"large_margin"``: an action)."""
 
     key: str
     load: Callable[[], tuple[Wrapper, tuple[str, ...]]]
+    loss: str = "cross_entropy"
 
 
 def _intersection_label() -> tuple[Wrapper, tuple[str, ...]]:
@@ -38,9 +47,26 @@ def _intersection_label() -> tuple[Wrapper, tuple[str, ...]]:
     return IntersectionLabel, INTERSECTION_CLASSES
 
 
+def _teacher_label(teacher: str) -> Callable[[], tuple[Wrapper, tuple[str, ...]]]:
+    def load() -> tuple[Wrapper, tuple[str, ...]]:
+        from sb3_cv_rl.envs.driving.labels import ACTION_CLASSES, TeacherAction
+
+        def wrap(env: gym.Env) -> gym.Env:
+            return TeacherAction(env, TEACHERS[teacher]())
+
+        return wrap, ACTION_CLASSES
+
+    return load
+
+
 #: The labels a preset may name. ``intersection``: the driving world's next intersection within
-#: 40 m, none / free / contested (:mod:`sb3_cv_rl.envs.driving.labels`).
-LABELS: dict[str, Label] = {"intersection": Label("intersection", _intersection_label)}
+#: 40 m, none / free / contested (:mod:`sb3_cv_rl.envs.driving.labels`); ``TEACHER-action`` for
+#: each teacher of ``demonstrations`` (``rules``, ``rules-visible``): the action it would take.
+LABELS: dict[str, Label] = {
+    "intersection": Label("intersection", _intersection_label),
+    **{f"{teacher}-action": Label("teacher_action", _teacher_label(teacher), "large_margin")
+       for teacher in TEACHERS},
+}
 
 
 @dataclass(frozen=True)
@@ -49,10 +75,19 @@ class Auxiliary:
 
     label: str
     weight: float = 1.0
+    margin: float | None = None  # action labels only; None: DEFAULT_MARGIN there
 
     def learner_kwargs(self) -> dict[str, Any]:
         """The :class:`~sb3_cv_rl.policies.AuxiliaryDQN` arguments these settings give."""
-        return {"aux_classes": len(LABELS[self.label].load()[1]), "aux_weight": self.weight}
+        label = LABELS[self.label]
+        kwargs = {"aux_classes": len(label.load()[1]), "aux_weight": self.weight, "aux_loss": label.loss}
+        if label.loss == "cross_entropy":
+            return kwargs
+        return {**kwargs, "aux_margin": DEFAULT_MARGIN if self.margin is None else self.margin}
+
+    def recorded(self) -> dict[str, Any]:
+        """The settings as a run's ``config.yaml`` keeps them (a margin only where one applies)."""
+        return {key: value for key, value in asdict(self).items() if value is not None}
 
     @property
     def info_key(self) -> str:
@@ -72,15 +107,20 @@ class Auxiliary:
 def parse_auxiliary(value: Any) -> Auxiliary | None:
     """A preset's ``auxiliary`` value: None (or absent) for none, else a mapping.
 
-    :raises UsageError: not a mapping, an unknown key or label, or a weight out of range.
+    :raises UsageError: not a mapping, an unknown key or label, a weight or margin out of range,
+        or a margin for a label that is not an action.
     """
-    value = preset_mapping(value, "auxiliary", ("label", "weight"), error=UsageError)
+    value = preset_mapping(value, "auxiliary", ("label", "weight", "margin"), error=UsageError)
     if value is None:
         return None
     label = value.get("label")
     if label not in LABELS:
         raise UsageError(f"auxiliary.label={label!r} is not a label; valid: {', '.join(LABELS)}")
-    weight = value.get("weight", Auxiliary.weight)
-    if isinstance(weight, bool) or not isinstance(weight, (int, float)) or not weight >= 0:
-        raise UsageError(f"auxiliary.weight must be a number >= 0, got {weight!r}")
-    return Auxiliary(label, float(weight))
+    weight, margin = value.get("weight", Auxiliary.weight), value.get("margin")
+    for key, number in (("weight", weight), ("margin", margin)):
+        if number is not None and (isinstance(number, bool) or not isinstance(number, (int, float)) or not number >= 0):
+            raise UsageError(f"auxiliary.{key} must be a number >= 0, got {number!r}")
+    if margin is not None and LABELS[label].loss != "large_margin":
+        actions = ", ".join(name for name, known in LABELS.items() if known.loss == "large_margin")
+        raise UsageError(f"auxiliary.margin is for action labels ({actions}), not {label!r}")
+    return Auxiliary(label, float(weight), None if margin is None else float(margin))

@@ -307,7 +307,7 @@ def run_config(plan: RunPlan) -> dict[str, Any]:
         "choice_episodes": preset.choice_episodes,
         "checkpoint_every": plan.checkpoint_every,
         "demonstrations": asdict(preset.demonstrations) if preset.demonstrations is not None else None,
-        "auxiliary": asdict(preset.auxiliary) if preset.auxiliary is not None else None,
+        "auxiliary": preset.auxiliary.recorded() if preset.auxiliary is not None else None,
         "torch_threads": plan.threads,
         "hyperparams": preset.learner_kwargs,
         "hyperparams_overrides": settings.hyperparams,

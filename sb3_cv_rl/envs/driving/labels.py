@@ -6,19 +6,29 @@ out of a handful of dashcam pixels. The simulator knows whether the intersection
 for), so a learner may be asked to predict it from its images
 (:class:`~sb3_cv_rl.policies.AuxiliaryDQN`): the label steers what its CNNs learn to see.
 The label is never part of the observation, and a trained policy does not need it.
+
+A label may also be an action: :class:`TeacherAction` gives the action a teacher (the rules
+driver, or the one that reacts only to what the images show) would take on the observation, so
+that a learner's Q-values can be taught to rank it first on every state the learner visits,
+not only on the teacher's own drives.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
 
-from sb3_cv_rl.envs.driving.rules_driver import contested_ahead
+from sb3_cv_rl.envs.driving.rules_driver import RulesDriver, contested_ahead
 
 #: The classes of ``info["intersection"]``: no intersection of the route within ``LOOK_AHEAD``
 #: (40 m) ahead (or the ego is inside it), a free one, a contested one.
 INTERSECTION_CLASSES = ("none", "free", "contested")
+#: The classes of ``info["teacher_action"]``: the driving world's 3 x 3 discrete actions, in the
+#: env's order (acceleration major: brake, hold, accelerate; steering minor: left, straight, right).
+ACTION_CLASSES = tuple(f"{acc} {steer}" for acc in ("brake", "hold", "accelerate")
+                       for steer in ("left", "straight", "right"))
 
 
 def intersection_label(world: Any) -> int:
@@ -55,3 +65,36 @@ class IntersectionLabel(gym.Wrapper):
         observation, reward, terminated, truncated, info = self.env.step(action)
         info = {**info, "intersection": intersection_label(self.env.unwrapped)}
         return observation, reward, terminated, truncated, info
+
+
+class TeacherAction(gym.Wrapper):
+    """Adds ``info["teacher_action"]`` to every ``reset`` and ``step`` of a ``sb3_cv_rl/Driving-v0``
+    env: the discrete action (an index of :data:`ACTION_CLASSES`) that ``teacher`` takes on the
+    observation returned with it. The teacher reads the world only; the env's actions are the
+    learner's own.
+
+    :param teacher: builds the teacher from the env, e.g. ``RulesDriver`` or
+        :func:`~sb3_cv_rl.envs.driving.rules_driver.sighted_rules_driver`.
+    :raises ValueError: the env is not the driving world with 3 x 3 discrete actions and a
+        ``state`` key, which the teacher steers by.
+    """
+
+    def __init__(self, env: gym.Env, teacher: Callable[[gym.Env], Any] = RulesDriver) -> None:
+        built = teacher(env)  # RulesDriver refuses an env it cannot drive
+        spaces = getattr(env.observation_space, "spaces", {})
+        if "state" not in spaces:
+            raise ValueError(f"TeacherAction needs the observation's 'state' key, which the teacher steers by; "
+                             f"got the keys {sorted(spaces)}")
+        super().__init__(env)
+        self.teacher = built
+
+    def _label(self, observation: Any, info: dict[str, Any]) -> dict[str, Any]:
+        return {**info, "teacher_action": int(self.teacher.predict(observation)[0])}
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        observation, info = self.env.reset(**kwargs)
+        return observation, self._label(observation, info)
+
+    def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        return observation, reward, terminated, truncated, self._label(observation, info)
