@@ -42,6 +42,8 @@ evaluation seeds for
               action as the label, DQfD's large-margin loss 0.8 at weight 1; as in DAgger, the
               teacher labels the learner's states); the label is given at training time only
   teacher     teacher-visible labelled by rules, which also sees the cars the images hide
+  teacher-visible-lidar-40m  teacher-visible on lidar-40m's LIDAR images, where the cars that
+              hold an intersection show as blobs from 25-40 m (the teacher sees through them too)
 
 Every DQN agent is train.py's preset for the env with only the named change, trained through
 ``train()`` (run folders under --output), then evaluated on 20 episodes seeded 10,000 + seed.
@@ -113,6 +115,7 @@ AGENTS["aux-0.01"] = ({}, {"auxiliary": {"label": "intersection", "weight": 0.01
 #: Q-values, AuxiliaryDQN with an action label).
 AGENTS["teacher-visible"] = ({}, {"auxiliary": {"label": "rules-visible-action", "weight": 1.0}})
 AGENTS["teacher"] = ({}, {"auxiliary": {"label": "rules-action", "weight": 1.0}})
+AGENTS["teacher-visible-lidar-40m"] = (AGENTS["lidar-40m"][0], AGENTS["teacher-visible"][1])
 DRIVERS = ["random", "rules", "rules-visible", "cruise"]  # no training
 NAMES = [*DRIVERS, *AGENTS]
 
