@@ -13,7 +13,7 @@ evaluation seeds for
               brakes only for the car ahead in its lane (what the learned agents are seen doing)
   state       DQN on the state vector alone (observations=[state], MultiSensorExtractor's MLP)
   combined    DQN with SB3's stock CombinedExtractor (NatureCNN per image, state flattened)
-  multi       DQN with MultiSensorExtractor, concat (train.py's preset)
+  multi       DQN with MultiSensorExtractor, concat (train.py's preset without its teacher's labels)
   book-sum    DQN with the book's design: book CNNs, branches added (fusion="sum", 512 wide)
   stacked     multi on the last 3 frames of every key (frame_stack=3: motion, e.g. crossing cars)
   n-step      multi with 3-step returns (n_steps=3 in LeanDictReplayBuffer)
@@ -37,15 +37,17 @@ evaluation seeds for
               at training time only
   aux-0.1     aux with the cross-entropy at weight 0.1
   aux-0.01    aux at weight 0.01, where the TD loss (of rewards scaled by 0.01) is not outweighed
-  teacher-visible  multi whose Q-values also learn to rank first, on every state its own drives
-              visit, the action rules-visible would take there (AuxiliaryDQN with the teacher's
-              action as the label, DQfD's large-margin loss 0.8 at weight 1; as in DAgger, the
-              teacher labels the learner's states); the label is given at training time only
+  teacher-visible  train.py's preset: multi whose Q-values also learn to rank first, on every
+              state its own drives visit, the action rules-visible would take there (AuxiliaryDQN
+              with the teacher's action as the label, DQfD's large-margin loss 0.8 at weight 1; as
+              in DAgger, the teacher labels the learner's states); the label is given at training
+              time only
   teacher     teacher-visible labelled by rules, which also sees the cars the images hide
   teacher-visible-lidar-40m  teacher-visible on lidar-40m's LIDAR images, where the cars that
               hold an intersection show as blobs from 25-40 m (the teacher sees through them too)
 
-Every DQN agent is train.py's preset for the env with only the named change, trained through
+Every DQN agent is train.py's preset for the env with only the named change (the agents from
+state to aux-0.01 without the preset's teacher labels: multi is the preset before them), trained through
 ``train()`` (run folders under --output), then evaluated on 20 episodes seeded 10,000 + seed.
 Every agent has the same env steps: a teacher's demonstration steps count among them.
 Each agent's figures are saved as ``<output>/results/<agent>-<steps>-s<seed>.json`` when it
@@ -81,7 +83,9 @@ from sb3_cv_rl.training.trainer import EVAL_SEED_OFFSET, TrainSettings, train
 ENV_ID = "sb3_cv_rl/Driving-v0"
 EVAL_EPISODES = 20
 
-#: Each DQN agent: (env kwargs, --hyperparams overrides of train.py's preset).
+#: Each DQN agent: (env kwargs, --hyperparams overrides of train.py's preset). The agents up to
+#: aux-0.01 are the preset without its teacher's labels (NO_TEACHER) and one change.
+NO_TEACHER: dict[str, Any] = {"auxiliary": None}
 AGENTS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "state": ({"observations": ["state"]}, {}),
     "combined": ({}, {"policy_kwargs": {"features_extractor_class": "CombinedExtractor", "net_arch": [256]}}),
@@ -106,6 +110,7 @@ AGENTS["dqfd-lidar-40m"] = (AGENTS["lidar-40m"][0], AGENTS["dqfd"][1])
 #: actions follow from what the learner sees.
 AGENTS["dqfd-visible-lidar-40m"] = (AGENTS["lidar-40m"][0], {
     **AGENTS["dqfd"][1], "demonstrations": {**AGENTS["dqfd"][1]["demonstrations"], "teacher": "rules-visible"}})
+AGENTS = {name: (env_kwargs, {**NO_TEACHER, **hyperparams}) for name, (env_kwargs, hyperparams) in AGENTS.items()}
 #: multi whose features also learn to predict whether the intersection ahead is contested
 #: (AuxiliaryDQN, the simulator's label at training time only), at three weights of that loss.
 AGENTS["aux"] = ({}, {"auxiliary": {"label": "intersection", "weight": 1.0}})

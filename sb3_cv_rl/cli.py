@@ -108,6 +108,8 @@ def build_parser() -> argparse.ArgumentParser:
                           help="seed of the first episode (default: the run's evaluation seed)")
     evaluate.add_argument("--record", default=None, metavar="FILE.gif", help="write the first episode as a GIF")
     evaluate.add_argument("--fps", type=float, default=10.0, help="frames per second of the GIF (default 10)")
+    evaluate.add_argument("--frame-step", type=_positive_int, default=1, metavar="N",
+                          help="keep every N-th frame in the GIF, for a smaller file (default 1: all)")
     evaluate.add_argument("--env", default=None, metavar="ID",
                           help="env id, needed only for a model file without its run folder's config.yaml")
     evaluate.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"], help="torch device")
@@ -125,6 +127,8 @@ def build_parser() -> argparse.ArgumentParser:
     record.add_argument("--seed", type=int, default=0, metavar="S", help="seed (default 0)")
     record.add_argument("--env-kwargs", nargs="+", default=[], metavar="KEY=VALUE", help="as for train")
     record.add_argument("--fps", type=float, default=10.0, help="frames per second of the GIF (default 10)")
+    record.add_argument("--frame-step", type=_positive_int, default=1, metavar="N",
+                        help="keep every N-th frame in the GIF, for a smaller file (default 1: all)")
 
     commands.add_parser("list-envs", help="list this package's env ids with their spaces")
     return parser
@@ -216,7 +220,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
     env.close()
     summary = {"env_id": env_id, "algo": algo, "model": str(model_path), "seed": seed, **result.summary()}
     if args.record:
-        summary["recorded"] = str(save_gif(result.frames, args.record, fps=args.fps))
+        summary["recorded"] = str(save_gif(result.frames[::args.frame_step], args.record, fps=args.fps))
     print(json.dumps(summary, indent=2))
     gif = f" | GIF: {summary['recorded']}" if args.record else ""
     print(f"{env_id} {algo}: {figures_text(summary)} over {result.episodes} episodes{gif}")
@@ -237,8 +241,9 @@ def run_record(args: argparse.Namespace) -> int:
     result = evaluate(RandomAgent(env.action_space), env, args.episodes, seed=args.seed,
                       record_episodes=args.episodes)
     env.close()
-    path = save_gif(result.frames, args.out, fps=args.fps)
-    print(f"{args.env}: {args.episodes} random-action episode(s), {len(result.frames)} frames, "
+    frames = result.frames[::args.frame_step]
+    path = save_gif(frames, args.out, fps=args.fps)
+    print(f"{args.env}: {args.episodes} random-action episode(s), {len(frames)} frames, "
           f"returns {', '.join(f'{r:.2f}' for r in result.returns)} -> {path}")
     return 0
 

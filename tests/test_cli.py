@@ -128,6 +128,16 @@ def test_record_random_episode_gif(run_cli, tmp_path):
     assert "grid.gif" in result.stdout.strip().splitlines()[-1]
 
 
+def test_record_keeps_every_n_th_frame_with_frame_step(run_cli, tmp_path):
+    counts = {}
+    for step in (1, 2):
+        result = run_cli("record", "--env", "sb3_cv_rl/GridWorld-v0", "--out", f"grid{step}.gif", "--max-steps", "5",
+                         "--frame-step", str(step))
+        assert result.returncode == 0, result.stderr
+        counts[step] = int(result.stdout.split(" frames")[0].rsplit(" ", 1)[-1])
+    assert counts[1] >= 3 and counts[2] == (counts[1] + 1) // 2
+
+
 def test_train_dqn_on_the_driving_dict_observation_then_record(run_cli, tmp_path):
     result = run_cli("train", "--env", "sb3_cv_rl/Driving-v0", "--timesteps", "300", "--output", "out",
                      "--no-progress", "--eval-episodes", "2", "--env-kwargs", "max_time_episode=40",
@@ -179,9 +189,9 @@ def test_train_dqn_on_the_driving_world_logs_route_and_collisions(run_cli, tmp_p
     assert model.replay_buffer_class is LeanDictReplayBuffer
 
 
-def evaluate_shipped(run_cli, name: str) -> tuple[dict, str]:
-    """``sb3-cv-rl evaluate trained/NAME --episodes 1``: its JSON figures and its last line."""
-    result = run_cli("evaluate", str(REPO_ROOT / "trained" / name), "--episodes", "1", "--no-progress")
+def evaluate_shipped(run_cli, name: str, *args: str) -> tuple[dict, str]:
+    """``sb3-cv-rl evaluate trained/NAME --episodes 1 ARGS``: its JSON figures and its last line."""
+    result = run_cli("evaluate", str(REPO_ROOT / "trained" / name), "--episodes", "1", "--no-progress", *args)
     assert result.returncode == 0, result.stderr
     lines = result.stdout.strip().splitlines()
     figures = json.loads("\n".join(lines[:-1]))
@@ -190,8 +200,8 @@ def evaluate_shipped(run_cli, name: str) -> tuple[dict, str]:
 
 
 def test_the_shipped_driving_agent_loads_and_drives(run_cli):
-    figures, last_line = evaluate_shipped(run_cli, "sb3_cv_rl-Driving-v0")
-    # the run's first evaluation episode: 87 % of the route (a random agent drives about 3 %)
+    figures, last_line = evaluate_shipped(run_cli, "sb3_cv_rl-Driving-v0", "--seed", "1")
+    # the first episode seeded 1 (the README's GIF): the whole route (a random agent drives about 3 %)
     assert figures["route_completion"] > 0.5
     assert "route" in last_line
 

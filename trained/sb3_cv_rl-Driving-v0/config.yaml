@@ -1,8 +1,8 @@
 env_id: sb3_cv_rl/Driving-v0
 algo: dqn
-timesteps: null
+timesteps: 200000
 seed: 0
-output: /tmp/drive/B1
+output: runs/driving_teacher/teacher-visible
 hyperparams:
   learning_rate: 0.0001
   buffer_size: 100000
@@ -23,8 +23,11 @@ hyperparams:
 env_kwargs: {}
 eval_episodes: 20
 n_envs: 1
-device: auto
+device: cpu
 progress: false
+checkpoint_every: 20000
+replay_checkpoint: true
+threads: null
 algo_requested: auto
 total_timesteps: 200000
 policy: MultiInputPolicy
@@ -32,9 +35,17 @@ reward_scale: 0.01
 double_q: true
 eval_every: 10000
 eval_every_episodes: 10
+choice_episodes: 20
+demonstrations: null
+auxiliary:
+  label: rules-visible-action
+  weight: 1.0
+  margin: null
+torch_threads: 1
 hyperparams_overrides:
-  double_q: true
-  learning_rate: 0.0001
+  auxiliary:
+    label: rules-visible-action
+    weight: 1.0
 sb3_cv_rl_version: 0.1.0
-command: train.py --env sb3_cv_rl/Driving-v0 --output /tmp/drive/B1 --no-progress
-  --hyperparams double_q=true learning_rate=0.0001
+command: benchmarks/driving_agent.py --steps 200k --seeds 0 --agents teacher-visible
+  --output runs/driving_teacher --plot /tmp/teacher_0.png

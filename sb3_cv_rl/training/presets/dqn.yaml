@@ -78,7 +78,11 @@ CartPole-v1:
 # over 8 finished runs the kept model drove as well as the best one in 7 and better in 1).
 # gym-carla's reward is about 8 a step and -200 for a collision; reward_scale 0.01 keeps the
 # Q-values near 10 for Huber's loss. 24.6 KB a transition stored once (LeanDictReplayBuffer):
-# 100,000 transitions take 2.5 GB.
+# 100,000 transitions take 2.5 GB. Every training state is labelled with the action of the rules
+# driver that reacts only to the cars its images show, and DQfD's large margin (0.8) ranks that
+# action first on the Q-values (AuxiliaryDQN, the label at training time only): on seeds 0 and 1
+# route completion 0.855 and 0.888 with 0.25 and 0.20 collisions, where the same learner without
+# the labels gave 0.741 / 0.35 and 0.679 / 0.45 (benchmarks/driving_agent.py, agents teacher-visible, multi).
 sb3_cv_rl/Driving-v0:
   n_timesteps: 200000
   eval_episodes: 20
@@ -98,6 +102,7 @@ sb3_cv_rl/Driving-v0:
   target_update_interval: 2000
   exploration_fraction: 0.1
   exploration_final_eps: 0.02
+  auxiliary: {label: rules-visible-action, weight: 1.0}
   policy_kwargs:
     features_extractor_class: MultiSensorExtractor
     features_extractor_kwargs:
