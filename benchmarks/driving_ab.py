@@ -3,7 +3,8 @@ tree against a git commit, in alternating runs: on a shared machine whose load m
 20-30 % within a minute, two versions can only be compared side by side in time. With
 ``--learn``, gradient steps per second of train.py's DQN preset for the env instead (a batch of
 64 sampled from the replay buffer, Double-DQN targets, loss, backward, Adam), each tree with its
-own preset and policy code.
+own preset and policy code; the TD loss alone, without the preset's teacher labels (``auxiliary``),
+which older trees lack.
 
 Each round runs the commit, then the working tree, each in a fresh process pinned to one core:
 per seed (0, 1, 2), the best of ``--tries`` runs of ``--steps`` random steps from the same reset

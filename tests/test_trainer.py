@@ -187,7 +187,7 @@ def test_a_run_with_demonstrations_records_the_teachers_drives_and_loads_with_dq
     demonstrations = {"teacher": "rules", "steps": 300, "pretrain_steps": 20, "fraction": 0.5}
     summary = train(TrainSettings(env_id="sb3_cv_rl/Driving-v0", timesteps=320, eval_episodes=1, output=str(tmp_path),
                                   progress=False, threads=1, n_envs=2,
-                                  hyperparams={"demonstrations": demonstrations, "learning_starts": 100,
+                                  hyperparams={"demonstrations": demonstrations, "auxiliary": None, "learning_starts": 100,
                                                "eval_every": 0, "buffer_size": 1000}))
     run_dir = Path(summary["run_dir"])
     config = yaml.safe_load((run_dir / "config.yaml").read_text())
@@ -203,7 +203,8 @@ def test_a_resumed_run_reads_its_demonstrations_from_its_config():
     from sb3_cv_rl.training.trainer import plan_run, recorded_preset, run_config
 
     plan = plan_run(TrainSettings(env_id="sb3_cv_rl/Driving-v0", progress=False,
-                                  hyperparams={"demonstrations": {"teacher": "rules", "steps": 50, "margin": 0.3}}))
+                                  hyperparams={"demonstrations": {"teacher": "rules", "steps": 50, "margin": 0.3},
+                                               "auxiliary": None}))
     config = yaml.safe_load(yaml.safe_dump(run_config(plan)))
     assert recorded_preset(config).demonstrations == plan.preset.demonstrations
     assert plan.preset.demonstrations is not None and plan.preset.demonstrations.margin == 0.3
