@@ -105,17 +105,23 @@ def aux_model(weight: float = 1.0, teacher: bool = False, **kwargs):
                         policy_kwargs=dict(net_arch=[16]), **kwargs)
 
 
-def test_the_loss_is_td_plus_the_weighted_cross_entropy_of_the_known_labels():
+def loss_on_a_fixed_batch(model):
+    """After 200 steps, one batch of 32 (4 rows of unknown label) that every sample returns:
+    the batch, ``model.batch_loss`` on it and Double DQN's TD loss alone."""
     from sb3_cv_rl.policies import DoubleDQN
 
-    model = aux_model(weight=0.5)
     model.learn(200)
     batch = model.replay_buffer.sample(32)
-    batch = batch._replace(labels=th.where(th.arange(32) < 4, -1, batch.labels))  # 4 rows of unknown label
+    batch = batch._replace(labels=th.where(th.arange(32) < 4, -1, batch.labels))
     model.replay_buffer.sample = lambda n, env=None: batch
     with th.no_grad():
-        got = model.batch_loss(32)
-        td = DoubleDQN.batch_loss(model, 32)
+        return batch, model.batch_loss(32), DoubleDQN.batch_loss(model, 32)
+
+
+def test_the_loss_is_td_plus_the_weighted_cross_entropy_of_the_known_labels():
+    model = aux_model(weight=0.5)
+    batch, got, td = loss_on_a_fixed_batch(model)
+    with th.no_grad():
         features = model.q_net.extract_features(batch.observations, model.q_net.features_extractor)
         known = batch.labels >= 0
         cross_entropy = th.nn.functional.cross_entropy(model.aux_head(features[known]), batch.labels[known])
@@ -154,18 +160,12 @@ def test_the_head_learns_the_label_the_image_shows_only_through_its_loss(weight)
 
 
 def test_with_action_labels_the_loss_is_td_plus_the_weighted_large_margin_and_there_is_no_head():
-    from sb3_cv_rl.policies import DoubleDQN
     from sb3_cv_rl.policies.dqfd import large_margin_loss
 
     model = aux_model(weight=0.5, teacher=True)
     assert model.aux_head is None and model.optimizers() == [model.policy.optimizer]
-    model.learn(200)
-    batch = model.replay_buffer.sample(32)
-    batch = batch._replace(labels=th.where(th.arange(32) < 4, -1, batch.labels))  # 4 rows of unknown label
-    model.replay_buffer.sample = lambda n, env=None: batch
+    batch, got, td = loss_on_a_fixed_batch(model)
     with th.no_grad():
-        got = model.batch_loss(32)
-        td = DoubleDQN.batch_loss(model, 32)
         known = batch.labels >= 0
         margin = large_margin_loss(model.q_net(batch.observations)[known], batch.labels[known].unsqueeze(1), 0.5)
     assert float(margin) > 0
