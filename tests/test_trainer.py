@@ -187,8 +187,8 @@ def test_a_run_with_demonstrations_records_the_teachers_drives_and_loads_with_dq
     demonstrations = {"teacher": "rules", "steps": 300, "pretrain_steps": 20, "fraction": 0.5}
     summary = train(TrainSettings(env_id="sb3_cv_rl/Driving-v0", timesteps=320, eval_episodes=1, output=str(tmp_path),
                                   progress=False, threads=1, n_envs=2,
-                                  hyperparams={"demonstrations": demonstrations, "auxiliary": None, "learning_starts": 100,
-                                               "eval_every": 0, "buffer_size": 1000}))
+                                  hyperparams={"demonstrations": demonstrations, "auxiliary": None,
+                                               "learning_starts": 100, "eval_every": 0, "buffer_size": 1000}))
     run_dir = Path(summary["run_dir"])
     config = yaml.safe_load((run_dir / "config.yaml").read_text())
     assert config["demonstrations"] == {**demonstrations, "margin": 0.8, "margin_weight": 1.0}
