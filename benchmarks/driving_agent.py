@@ -45,6 +45,8 @@ evaluation seeds for
   teacher     teacher-visible labelled by rules, which also sees the cars the images hide
   teacher-visible-lidar-40m  teacher-visible on lidar-40m's LIDAR images, where the cars that
               hold an intersection show as blobs from 25-40 m (the teacher sees through them too)
+  state-teacher-visible  teacher-visible on the state vector alone: what the images add to a
+              learner taught by the same labels
 
 Every DQN agent is train.py's preset for the env with only the named change (the agents from
 state to aux-0.01 without the preset's teacher labels: multi is the preset before them), trained through
@@ -121,6 +123,7 @@ AGENTS["aux-0.01"] = ({}, {"auxiliary": {"label": "intersection", "weight": 0.01
 AGENTS["teacher-visible"] = ({}, {"auxiliary": {"label": "rules-visible-action", "weight": 1.0}})
 AGENTS["teacher"] = ({}, {"auxiliary": {"label": "rules-action", "weight": 1.0}})
 AGENTS["teacher-visible-lidar-40m"] = (AGENTS["lidar-40m"][0], AGENTS["teacher-visible"][1])
+AGENTS["state-teacher-visible"] = (AGENTS["state"][0], AGENTS["teacher-visible"][1])
 DRIVERS = ["random", "rules", "rules-visible", "cruise"]  # no training
 NAMES = [*DRIVERS, *AGENTS]
 
