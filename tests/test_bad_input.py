@@ -168,6 +168,7 @@ def test_bad_demonstrations_are_refused_before_anything_is_written(capsys, tmp_p
 @pytest.mark.parametrize(("value", "fragment"), [
     ("{label: lane}", "auxiliary.label='lane' is not a label; valid: intersection, rules-action"),
     ("{label: intersection, weight: -1}", "auxiliary.weight must be a number >= 0"),
+    ("{label: intersection, weight: null}", "auxiliary.weight must be a number >= 0, got None"),
     ("{label: rules-action, margin: -1}", "auxiliary.margin must be a number >= 0"),
     ("{label: intersection, margin: 0.5}", "auxiliary.margin is for action labels (rules-action, "),
     ("{label: intersection, size: 3}", "auxiliary key"),

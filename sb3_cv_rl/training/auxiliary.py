@@ -117,8 +117,9 @@ def parse_auxiliary(value: Any) -> Auxiliary | None:
     if label not in LABELS:
         raise UsageError(f"auxiliary.label={label!r} is not a label; valid: {', '.join(LABELS)}")
     weight, margin = value.get("weight", Auxiliary.weight), value.get("margin")
-    for key, number in (("weight", weight), ("margin", margin)):
-        if number is not None and (isinstance(number, bool) or not isinstance(number, (int, float)) or not number >= 0):
+    numbers = {"weight": weight, **({} if margin is None else {"margin": margin})}  # no margin: the default
+    for key, number in numbers.items():
+        if isinstance(number, bool) or not isinstance(number, (int, float)) or not number >= 0:
             raise UsageError(f"auxiliary.{key} must be a number >= 0, got {number!r}")
     if margin is not None and LABELS[label].loss != "large_margin":
         actions = ", ".join(name for name, known in LABELS.items() if known.loss == "large_margin")
