@@ -45,29 +45,43 @@ def intersection_label(world: Any) -> int:
     return 0 if ahead is None else 2 if cars else 1
 
 
-class IntersectionLabel(gym.Wrapper):
+class ObservationLabel(gym.Wrapper):
+    """Adds ``info[key]``, the label of the observation returned with it (:meth:`label`), to
+    every ``reset`` and ``step``: the shared mechanism of the labels below."""
+
+    key: str
+
+    def label(self, observation: Any) -> int:
+        raise NotImplementedError
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        observation, info = self.env.reset(**kwargs)
+        return observation, {**info, self.key: self.label(observation)}
+
+    def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        return observation, reward, terminated, truncated, {**info, self.key: self.label(observation)}
+
+
+class IntersectionLabel(ObservationLabel):
     """Adds ``info["intersection"]`` (:func:`intersection_label` of the observation returned with
     it) to every ``reset`` and ``step`` of a ``sb3_cv_rl/Driving-v0`` env.
 
     :raises ValueError: the env is not the driving world.
     """
 
+    key = "intersection"
+
     def __init__(self, env: gym.Env) -> None:
         if not hasattr(env.unwrapped, "_simulation"):
             raise ValueError(f"IntersectionLabel labels sb3_cv_rl/Driving-v0 envs, got {env}")
         super().__init__(env)
 
-    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
-        observation, info = self.env.reset(**kwargs)
-        return observation, {**info, "intersection": intersection_label(self.env.unwrapped)}
-
-    def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
-        observation, reward, terminated, truncated, info = self.env.step(action)
-        info = {**info, "intersection": intersection_label(self.env.unwrapped)}
-        return observation, reward, terminated, truncated, info
+    def label(self, observation: Any) -> int:
+        return intersection_label(self.env.unwrapped)
 
 
-class TeacherAction(gym.Wrapper):
+class TeacherAction(ObservationLabel):
     """Adds ``info["teacher_action"]`` to every ``reset`` and ``step`` of a ``sb3_cv_rl/Driving-v0``
     env: the discrete action (an index of :data:`ACTION_CLASSES`) that ``teacher`` takes on the
     observation returned with it. The teacher reads the world only; the env's actions are the
@@ -79,6 +93,8 @@ class TeacherAction(gym.Wrapper):
         ``state`` key, which the teacher steers by.
     """
 
+    key = "teacher_action"
+
     def __init__(self, env: gym.Env, teacher: Callable[[gym.Env], Any] = RulesDriver) -> None:
         built = teacher(env)  # RulesDriver refuses an env it cannot drive
         spaces = getattr(env.observation_space, "spaces", {})
@@ -88,13 +104,5 @@ class TeacherAction(gym.Wrapper):
         super().__init__(env)
         self.teacher = built
 
-    def _label(self, observation: Any, info: dict[str, Any]) -> dict[str, Any]:
-        return {**info, "teacher_action": int(self.teacher.predict(observation)[0])}
-
-    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
-        observation, info = self.env.reset(**kwargs)
-        return observation, self._label(observation, info)
-
-    def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
-        observation, reward, terminated, truncated, info = self.env.step(action)
-        return observation, reward, terminated, truncated, self._label(observation, info)
+    def label(self, observation: Any) -> int:
+        return int(self.teacher.predict(observation)[0])
