@@ -9,6 +9,9 @@ evaluation seeds for
   rules-visible  the rules driver reacting only to the cars its observation shows (the LIDAR
               or dashcam image changes without the car): what a driver that perceived the
               images perfectly, with no memory, could reach
+  rules-visible-cautious  rules-visible crossing the intersections it finds free at 5.5 m/s
+              instead of 7.9 (RulesDriver(cautious=True)): slow enough to stop for a car that
+              shows in the images only late
   cruise      the rules driver without its intersection rules: it keeps its lane at 7.9 m/s and
               brakes only for the car ahead in its lane (what the learned agents are seen doing)
   state       DQN on the state vector alone (observations=[state], MultiSensorExtractor's MLP)
@@ -47,6 +50,7 @@ evaluation seeds for
               hold an intersection show as blobs from 25-40 m (the teacher sees through them too)
   state-teacher-visible  teacher-visible on the state vector alone: what the images add to a
               learner taught by the same labels
+  teacher-visible-cautious  teacher-visible labelled by rules-visible-cautious
 
 Every DQN agent is train.py's preset for the env with only the named change (the agents from
 state to aux-0.01 without the preset's teacher labels: multi is the preset before them), trained through
@@ -124,7 +128,8 @@ AGENTS["teacher-visible"] = ({}, {"auxiliary": {"label": "rules-visible-action",
 AGENTS["teacher"] = ({}, {"auxiliary": {"label": "rules-action", "weight": 1.0}})
 AGENTS["teacher-visible-lidar-40m"] = (AGENTS["lidar-40m"][0], AGENTS["teacher-visible"][1])
 AGENTS["state-teacher-visible"] = (AGENTS["state"][0], AGENTS["teacher-visible"][1])
-DRIVERS = ["random", "rules", "rules-visible", "cruise"]  # no training
+AGENTS["teacher-visible-cautious"] = ({}, {"auxiliary": {"label": "rules-visible-cautious-action", "weight": 1.0}})
+DRIVERS = ["random", "rules", "rules-visible", "rules-visible-cautious", "cruise"]  # no training
 NAMES = [*DRIVERS, *AGENTS]
 
 def run_agent(name: str, seed: int, steps: int, output: Path) -> dict[str, Any]:
@@ -133,8 +138,8 @@ def run_agent(name: str, seed: int, steps: int, output: Path) -> dict[str, Any]:
         env = gym.make(ENV_ID)
         env.action_space.seed(seed)
         agent: Any = RandomAgent(env.action_space)
-        if name == "rules-visible":
-            agent = sighted_rules_driver(env)
+        if name.startswith("rules-visible"):
+            agent = sighted_rules_driver(env, cautious=name == "rules-visible-cautious")
         elif name != "random":
             agent = RulesDriver(env, intersections=name == "rules")
         result = evaluate(agent, env, EVAL_EPISODES, seed=seed + EVAL_SEED_OFFSET)

@@ -4,7 +4,7 @@ brakes for a contested intersection? A supervised probe, apart from reinforcemen
 The drives are the `cruise` driver's (lane keeping at 7.9 m/s, braking only for the car ahead:
 what the learned agents are seen doing) with --epsilon of its actions random; they do not
 depend on the images, so every image size gets the same drives. Every observation is labelled
-with the action rules-visible would take there (TeacherAction, the preset's label) and with the
+with the action --teacher (rules-visible: the preset's label) would take there (TeacherAction) and with the
 simulator's intersection label. Each probe is a MultiSensorExtractor and the preset's Q-network
 head (Linear 256, ReLU, 9 outputs) trained with cross-entropy on the first drives (episodes
 seeded --seed) and measured on others (seeded --seed + 1,000), in teacher_agreement.py's
@@ -32,8 +32,9 @@ from timing import Parser, positive_int
 from tqdm.auto import tqdm
 
 from sb3_cv_rl.envs.driving.labels import ACTION_CLASSES, IntersectionLabel, TeacherAction
-from sb3_cv_rl.envs.driving.rules_driver import RulesDriver, sighted_rules_driver
+from sb3_cv_rl.envs.driving.rules_driver import RulesDriver
 from sb3_cv_rl.policies import MultiSensorExtractor
+from sb3_cv_rl.training.demonstrations import TEACHERS
 from sb3_cv_rl.training.env_factory import make_env
 
 TEST_SEED_OFFSET = 1_000
@@ -53,13 +54,13 @@ def parse_probe(text: str) -> tuple[str, int, int]:
     return cnn, int(size), int(stack or 1)
 
 
-def collect(obs_size: int, stack: int, steps: int, seed: int,
-            epsilon: float) -> tuple[Any, dict[str, np.ndarray], np.ndarray]:
+def collect(obs_size: int, stack: int, steps: int, seed: int, epsilon: float,
+            teacher: str) -> tuple[Any, dict[str, np.ndarray], np.ndarray]:
     """The observations (images of ``obs_size`` pixels, the last ``stack`` frames) of ``steps``
     steps of the cruise driver's drives from episodes seeded ``seed``, and per step
-    (intersection label, teacher's action)."""
+    (intersection label, the action of ``teacher``, a name of TEACHERS)."""
     env_kwargs = {"obs_size": obs_size, "frame_stack": stack}
-    env = IntersectionLabel(TeacherAction(make_env(ENV_ID, env_kwargs), sighted_rules_driver))
+    env = IntersectionLabel(TeacherAction(make_env(ENV_ID, env_kwargs), TEACHERS[teacher]()))
     driver = RulesDriver(env, intersections=False)
     rng = np.random.default_rng(seed)
     space = env.observation_space
@@ -129,6 +130,8 @@ def main() -> None:
     parser.add_argument("--test-steps", type=positive_int, default=10_000, help="test drives' steps (10,000)")
     parser.add_argument("--epochs", type=positive_int, default=5, help="passes over the training drives (5)")
     parser.add_argument("--epsilon", type=float, default=0.1, help="share of random actions in the drives (0.1)")
+    parser.add_argument("--teacher", choices=TEACHERS, default="rules-visible",
+                        help="whose actions label the observations (rules-visible)")
     parser.add_argument("--seed", type=int, default=0, help="training drives seeded SEED, test SEED + 1,000 (0)")
     args = parser.parse_args()
     try:
@@ -140,7 +143,7 @@ def main() -> None:
     torch.set_num_threads(1)
 
     print(f"Probes trained on {args.train_steps:,} steps ({args.epochs} epochs), measured there and on "
-          f"{args.test_steps:,} others; the teacher is rules-visible\n")
+          f"{args.test_steps:,} others; the teacher is {args.teacher}\n")
     print("| probe | drives | action alike | none: acceleration alike | free: acceleration alike "
           "| contested: acceleration alike | contested: teacher brakes (steps) | contested: the probe brakes too "
           "| training (s) |")
@@ -148,9 +151,9 @@ def main() -> None:
     drives: dict[tuple[int, int], tuple] = {}
     for cnn, size, stack in probes:
         if (size, stack) not in drives:  # one set of drives in memory at a time
-            drives = {(size, stack): (collect(size, stack, args.train_steps, args.seed, args.epsilon),
+            drives = {(size, stack): (collect(size, stack, args.train_steps, args.seed, args.epsilon, args.teacher),
                                       collect(size, stack, args.test_steps, args.seed + TEST_SEED_OFFSET,
-                                              args.epsilon))}
+                                              args.epsilon, args.teacher))}
         (space, train_obs, train_labels), (_, test_obs, test_labels) = drives[size, stack]
         start = time.perf_counter()
         probe = train_probe(cnn, space, train_obs, train_labels, args.epochs, args.seed)

@@ -55,6 +55,24 @@ def test_it_slows_and_stops_only_for_a_contested_intersection(monkeypatch):
     assert ahead(10.0, [0], 0.0) == 2  # ... too late to stop, and no car it sees holds it: go first
 
 
+def test_the_cautious_driver_crosses_a_free_intersection_at_5_5_m_s(monkeypatch):
+    env = gym.make("sb3_cv_rl/Driving-v0", observations=["state"])
+    env.reset(seed=0)
+
+    def acceleration(driver, speed, distance, holders, asks_in=math.inf):
+        monkeypatch.setattr(rules_driver, "next_intersection", lambda world: Intersection(distance, 0, holders))
+        monkeypatch.setattr(rules_driver, "crossing_traffic", lambda world, lane: {1: asks_in})
+        return driver.predict({"state": np.array([0.0, 0.0, speed, 0.0], np.float32)})[0] // 3
+
+    cautious, bold = RulesDriver(env, cautious=True), RulesDriver(env)
+    assert rules_driver.CAUTIOUS_SPEED == 5.5
+    assert [acceleration(cautious, v, 20.0, []) for v in (5.0, 5.5, 6.0)] == [2, 1, 0]  # free: to 5.5 m/s
+    assert [acceleration(bold, v, 20.0, []) for v in (5.0, 5.5, 6.0)] == [2, 2, 2]  # free: on to 7.9 m/s
+    assert acceleration(cautious, 7.9, 50.0, []) == 1  # no intersection within 40 m: cruise
+    assert acceleration(cautious, 5.0, 10.0, [0]) == 0  # held: it stops, as the rules driver does
+    assert acceleration(cautious, 5.0, 10.0, [], 0.0) == 2  # too late to stop, nobody holds it: go first
+
+
 def _ego_before_an_intersection(**kwargs):
     env = gym.make("sb3_cv_rl/Driving-v0", observations=["state"], **kwargs)
     obs, _ = env.reset(seed=0)

@@ -44,10 +44,12 @@ def test_a_car_behind_the_ego_is_out_of_the_dashcam():
     assert seen.camera_px == 0 and seen.lidar_px > 0  # the LIDAR image has 12 m behind the ego
 
 
-def test_the_rules_visible_teacher_reacts_only_to_the_cars_its_images_show():
-    teacher = build_teacher("rules-visible", _ego_with_car_ahead(10.0))
+@pytest.mark.parametrize("name", ["rules-visible", "rules-visible-cautious"])
+def test_the_rules_visible_teachers_react_only_to_the_cars_their_images_show(name):
+    teacher = build_teacher(name, _ego_with_car_ahead(10.0))
     assert isinstance(teacher, RulesDriver)
     assert teacher.sees is not None and teacher.sees([0, 1]) == [0]
+    assert teacher.cautious == (name == "rules-visible-cautious")
 
 
 def test_the_rules_visible_teacher_refuses_an_env_it_cannot_drive():

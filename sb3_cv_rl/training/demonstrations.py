@@ -40,9 +40,18 @@ def _sighted_rules_driver() -> Any:
     return sighted_rules_driver
 
 
+def _cautious_sighted_rules_driver() -> Any:
+    from functools import partial
+
+    from sb3_cv_rl.envs.driving.rules_driver import sighted_rules_driver
+
+    return partial(sighted_rules_driver, cautious=True)
+
+
 #: The teachers a preset may name, each a function that gives its class (or factory); a teacher
 #: is built as ``Teacher(env)`` on the unwrapped env and acts through ``predict(obs)``.
-TEACHERS: dict[str, Callable[[], Any]] = {"rules": _rules_driver, "rules-visible": _sighted_rules_driver}
+TEACHERS: dict[str, Callable[[], Any]] = {"rules": _rules_driver, "rules-visible": _sighted_rules_driver,
+                                          "rules-visible-cautious": _cautious_sighted_rules_driver}
 #: The teacher's episodes are seeded apart from training's (0), evaluation's and best-model's.
 DEMO_SEED_OFFSET = 30_000
 

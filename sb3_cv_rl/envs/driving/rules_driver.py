@@ -9,7 +9,9 @@ intersection is contested when a traffic car holds a conflicting connector, or w
 before the ego could be on its own (traffic gives way to an ego already on a connector). For a
 contested intersection it slows to 5 m/s and stops before it, or, if it can no longer stop and
 no car holds one yet, accelerates to get onto its connector first. It brakes for the car ahead
-in its lane. ``sees=`` limits the cars it reacts to, e.g. to those its observation shows.
+in its lane. ``sees=`` limits the cars it reacts to, e.g. to those its observation shows;
+``cautious=True`` crosses free intersections at 5.5 m/s too, which leaves time to stop for a car
+that shows only late.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ import numpy as np
 from sb3_cv_rl.envs.driving.vehicles import reservation_distance
 
 CRUISE_SPEED, APPROACH_SPEED = 7.9, 5.0  # [m/s]
+CAUTIOUS_SPEED = 5.5  # [m/s] the cautious driver's speed through a free intersection
 LOOK_AHEAD = 40.0  # [m] before an intersection, where the driver starts to watch its traffic
 SAFETY_MARGIN = 1.0  # [s] the ego should be on its connector this long before a crossing car asks
 STOP_MARGIN = 3.0  # [m] the driver brakes this much before it would have to
@@ -108,10 +111,13 @@ class RulesDriver:
         that brakes only for the car ahead in its lane.
     :param sees: of the traffic cars (indices) that contest an intersection, those the driver
         may react to, e.g. only those its observation shows; None: all of them.
+    :param cautious: True: cross an intersection it finds free at ``CAUTIOUS_SPEED`` (5.5 m/s)
+        instead of cruising speed, so that a car it does not see yet, and will have to stop for
+        when it does, finds it slow enough to stop.
     """
 
     def __init__(self, env: gym.Env, intersections: bool = True,
-                 sees: Callable[[list[int]], list[int]] | None = None) -> None:
+                 sees: Callable[[list[int]], list[int]] | None = None, cautious: bool = False) -> None:
         world: Any = env.unwrapped
         config: Any = getattr(world, "config", None)
         if not hasattr(world, "_simulation") or not getattr(config, "discrete", False) \
@@ -121,7 +127,7 @@ class RulesDriver:
         self.world = world
         self.n_steer = len(config.discrete_steer)
         self.braking, self.acceleration = -config.discrete_acc[0], config.discrete_acc[2]  # [m/s^2]
-        self.intersections, self.sees = intersections, sees
+        self.intersections, self.sees, self.cautious = intersections, sees, cautious
 
     def target_speed(self, speed: float) -> tuple[float, bool]:
         """The speed to hold for the intersection ahead, and whether to brake for it now."""
@@ -133,7 +139,7 @@ class RulesDriver:
         if self.sees is not None and cars:
             cars = self.sees(cars)
         if not cars:
-            return CRUISE_SPEED, False
+            return CAUTIOUS_SPEED if self.cautious else CRUISE_SPEED, False
         stopping = speed * speed / (2 * self.braking)
         if set(cars) & set(ahead.holders) or ahead.distance > stopping:
             return APPROACH_SPEED, ahead.distance < stopping + STOP_MARGIN
@@ -152,12 +158,13 @@ class RulesDriver:
         return accelerate * self.n_steer + steer, None
 
 
-def sighted_rules_driver(env: gym.Env) -> RulesDriver:
+def sighted_rules_driver(env: gym.Env, cautious: bool = False) -> RulesDriver:
     """The rules driver that reacts at intersections only to the traffic cars that the env's
     LIDAR or dashcam image shows (:class:`~sb3_cv_rl.envs.driving.visibility.SensorView`): what
-    a driver with perfect perception of the observation's images, and no memory, can do."""
+    a driver with perfect perception of the observation's images, and no memory, can do.
+    ``cautious``: :class:`RulesDriver`'s."""
     from sb3_cv_rl.envs.driving.visibility import SensorView
 
-    driver = RulesDriver(env)  # refuses an env it cannot drive before the sensors are built
+    driver = RulesDriver(env, cautious=cautious)  # refuses an env it cannot drive before the sensors are built
     driver.sees = SensorView(driver.world).shown
     return driver
