@@ -80,9 +80,11 @@ CartPole-v1:
 # Q-values near 10 for Huber's loss. 24.6 KB a transition stored once (LeanDictReplayBuffer):
 # 100,000 transitions take 2.5 GB. Every training state is labelled with the action of the rules
 # driver that reacts only to the cars its images show, and DQfD's large margin (0.8) ranks that
-# action first on the Q-values (AuxiliaryDQN, the label at training time only): on seeds 0 and 1
-# route completion 0.855 and 0.888 with 0.25 and 0.20 collisions, where the same learner without
-# the labels gave 0.741 / 0.35 and 0.679 / 0.45 (benchmarks/driving_agent.py, agents teacher-visible, multi).
+# action first on the Q-values (AuxiliaryDQN, the label at training time only): on seeds 0, 1, 2
+# route completion 0.855, 0.888, 0.785 with 0.25, 0.20, 0.45 collisions, where the same learner
+# without the labels gave 0.741 / 0.35, 0.679 / 0.45, 0.840 / 0.10 (benchmarks/driving_agent.py,
+# agents teacher-visible, multi). The cautious teacher's labels (rules-visible-cautious-action)
+# gave 0.827 / 0.30 and 0.797 / 0.40 on seeds 0 and 1 (agent teacher-visible-cautious).
 sb3_cv_rl/Driving-v0:
   n_timesteps: 200000
   eval_episodes: 20
