@@ -4,8 +4,8 @@ brakes for a contested intersection? A supervised probe, apart from reinforcemen
 The drives are the `cruise` driver's (lane keeping at 7.9 m/s, braking only for the car ahead:
 what the learned agents are seen doing) with --epsilon of its actions random; they do not
 depend on the images, so every image size gets the same drives. Every observation is labelled
-with the action --teacher (rules-visible: the preset's label) would take there (TeacherAction) and with the
-simulator's intersection label. Each probe is a MultiSensorExtractor and the preset's Q-network
+with the action --teacher (rules-visible: the preset's label) would take there (TeacherAction)
+and with the simulator's intersection label. Each probe is a MultiSensorExtractor and the preset's Q-network
 head (Linear 256, ReLU, 9 outputs) trained with cross-entropy on the first drives (episodes
 seeded --seed) and measured on others (seeded --seed + 1,000), in teacher_agreement.py's
 table: per intersection label, the share where the predicted acceleration is the teacher's and,
@@ -16,6 +16,7 @@ only what the state vector shows (the car ahead, the lane).
 
     python benchmarks/perception_probe.py                          # state, small@64, small@96
     python benchmarks/perception_probe.py --probes small@64 nature@64 --train-steps 20000
+    python benchmarks/perception_probe.py --probes state small@64 small@64x3 --epochs 20
 """
 
 from __future__ import annotations
