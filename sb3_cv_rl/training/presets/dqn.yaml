@@ -84,7 +84,8 @@ CartPole-v1:
 # route completion 0.855, 0.888, 0.785 with 0.25, 0.20, 0.45 collisions, where the same learner
 # without the labels gave 0.741 / 0.35, 0.679 / 0.45, 0.840 / 0.10 (benchmarks/driving_agent.py,
 # agents teacher-visible, multi). The cautious teacher's labels (rules-visible-cautious-action)
-# gave 0.827 / 0.30 and 0.797 / 0.40 on seeds 0 and 1 (agent teacher-visible-cautious).
+# gave 0.827 / 0.30, 0.797 / 0.40, 0.917 / 0.15 on seeds 0, 1, 2 (agent teacher-visible-cautious):
+# a lower median.
 sb3_cv_rl/Driving-v0:
   n_timesteps: 200000
   eval_episodes: 20
