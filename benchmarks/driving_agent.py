@@ -81,7 +81,8 @@ import numpy as np
 from timing import Parser
 
 from sb3_cv_rl.cli import _timesteps
-from sb3_cv_rl.envs.driving.rules_driver import RulesDriver, sighted_rules_driver
+from sb3_cv_rl.envs.driving.rules_driver import RulesDriver
+from sb3_cv_rl.training.demonstrations import TEACHERS
 from sb3_cv_rl.training.evaluation import RandomAgent, evaluate
 from sb3_cv_rl.training.plots import rolling_mean
 from sb3_cv_rl.training.trainer import EVAL_SEED_OFFSET, TrainSettings, train
@@ -129,7 +130,7 @@ AGENTS["teacher"] = ({}, {"auxiliary": {"label": "rules-action", "weight": 1.0}}
 AGENTS["teacher-visible-lidar-40m"] = (AGENTS["lidar-40m"][0], AGENTS["teacher-visible"][1])
 AGENTS["state-teacher-visible"] = (AGENTS["state"][0], AGENTS["teacher-visible"][1])
 AGENTS["teacher-visible-cautious"] = ({}, {"auxiliary": {"label": "rules-visible-cautious-action", "weight": 1.0}})
-DRIVERS = ["random", "rules", "rules-visible", "rules-visible-cautious", "cruise"]  # no training
+DRIVERS = ["random", *TEACHERS, "cruise"]  # no training: random actions, the teachers, the lane keeper
 NAMES = [*DRIVERS, *AGENTS]
 
 def run_agent(name: str, seed: int, steps: int, output: Path) -> dict[str, Any]:
@@ -138,10 +139,10 @@ def run_agent(name: str, seed: int, steps: int, output: Path) -> dict[str, Any]:
         env = gym.make(ENV_ID)
         env.action_space.seed(seed)
         agent: Any = RandomAgent(env.action_space)
-        if name.startswith("rules-visible"):
-            agent = sighted_rules_driver(env, cautious=name == "rules-visible-cautious")
-        elif name != "random":
-            agent = RulesDriver(env, intersections=name == "rules")
+        if name in TEACHERS:
+            agent = TEACHERS[name]()(env)
+        elif name == "cruise":
+            agent = RulesDriver(env, intersections=False)
         result = evaluate(agent, env, EVAL_EPISODES, seed=seed + EVAL_SEED_OFFSET)
         return {**result.summary(), "wall_time_s": None, "total_timesteps": 0, "run_dir": None}
     env_kwargs, hyperparams = AGENTS[name]

@@ -5,11 +5,12 @@ The drives are the `cruise` driver's (lane keeping at 7.9 m/s, braking only for 
 what the learned agents are seen doing) with --epsilon of its actions random; they do not
 depend on the images, so every image size gets the same drives. Every observation is labelled
 with the action --teacher (rules-visible: the preset's label) would take there (TeacherAction)
-and with the simulator's intersection label. Each probe is a MultiSensorExtractor and the preset's Q-network
-head (Linear 256, ReLU, 9 outputs) trained with cross-entropy on the first drives (episodes
-seeded --seed) and measured on others (seeded --seed + 1,000), in teacher_agreement.py's
-table: per intersection label, the share where the predicted acceleration is the teacher's and,
-of the steps where the teacher brakes, the share where the probe brakes too.
+and with the simulator's intersection label. Each probe is a MultiSensorExtractor and the
+preset's Q-network head (Linear 256, ReLU, 9 outputs) trained with cross-entropy on the first
+drives (episodes seeded --seed) and measured there and on others (seeded --seed + 1,000), in
+teacher_agreement.py's table: per intersection label, the share where the predicted
+acceleration is the teacher's and, of the steps where the teacher brakes, the share where the
+probe brakes too. Each probe's rows are printed as soon as it is trained.
 
 A probe that sees the cars will brake for a contested intersection; one that does not can learn
 only what the state vector shows (the car ahead, the lane).
@@ -141,6 +142,11 @@ def main() -> None:
         parser.error(str(error))
     if not 0 <= args.epsilon <= 1:
         parser.error(f"--epsilon {args.epsilon}: give a share from 0 to 1")
+    for cnn, size, stack in probes:  # an image size the env refuses, or too small for the CNN: before any drive
+        try:
+            Probe(make_env(ENV_ID, {"obs_size": size, "frame_stack": stack}).observation_space, cnn)
+        except ValueError as error:
+            parser.error(f"probe {cnn}@{size}x{stack}: {error}")
     torch.set_num_threads(1)
 
     print(f"Probes trained on {args.train_steps:,} steps ({args.epochs} epochs), measured there and on "
@@ -169,6 +175,7 @@ def main() -> None:
                   f"| {rows['none']['acceleration']:.2f} | {rows['free']['acceleration']:.2f} "
                   f"| {contested['acceleration']:.2f} | {contested['teacher_brakes']} "
                   f"| {contested['agent_brakes_too']:.2f} | {seconds:.0f} |", flush=True)
+
 
 if __name__ == "__main__":
     main()

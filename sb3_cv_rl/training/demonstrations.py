@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -27,31 +28,27 @@ from sb3_cv_rl.errors import UsageError
 from sb3_cv_rl.keys import preset_mapping
 
 
-def _rules_driver() -> Any:
-    # imported when a run asks for it, so that importing the presets does not import the driving world
-    from sb3_cv_rl.envs.driving.rules_driver import RulesDriver
+def _from_rules_driver(name: str, **kwargs: Any) -> Callable[[], Any]:
+    """A ``TEACHERS`` entry: ``name`` of :mod:`~sb3_cv_rl.envs.driving.rules_driver`, with
+    ``kwargs`` bound, imported when a run asks for it, so that importing the presets does not
+    import the driving world."""
 
-    return RulesDriver
+    def load() -> Any:
+        from sb3_cv_rl.envs.driving import rules_driver
 
+        teacher = getattr(rules_driver, name)
+        return partial(teacher, **kwargs) if kwargs else teacher
 
-def _sighted_rules_driver() -> Any:
-    from sb3_cv_rl.envs.driving.rules_driver import sighted_rules_driver
-
-    return sighted_rules_driver
-
-
-def _cautious_sighted_rules_driver() -> Any:
-    from functools import partial
-
-    from sb3_cv_rl.envs.driving.rules_driver import sighted_rules_driver
-
-    return partial(sighted_rules_driver, cautious=True)
+    return load
 
 
 #: The teachers a preset may name, each a function that gives its class (or factory); a teacher
 #: is built as ``Teacher(env)`` on the unwrapped env and acts through ``predict(obs)``.
-TEACHERS: dict[str, Callable[[], Any]] = {"rules": _rules_driver, "rules-visible": _sighted_rules_driver,
-                                          "rules-visible-cautious": _cautious_sighted_rules_driver}
+TEACHERS: dict[str, Callable[[], Any]] = {
+    "rules": _from_rules_driver("RulesDriver"),
+    "rules-visible": _from_rules_driver("sighted_rules_driver"),
+    "rules-visible-cautious": _from_rules_driver("sighted_rules_driver", cautious=True),
+}
 #: The teacher's episodes are seeded apart from training's (0), evaluation's and best-model's.
 DEMO_SEED_OFFSET = 30_000
 
