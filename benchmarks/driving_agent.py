@@ -12,6 +12,9 @@ evaluation seeds for
   rules-visible-cautious  rules-visible crossing the intersections it finds free at 5.5 m/s
               instead of 7.9 (RulesDriver(cautious=True)): slow enough to stop for a car that
               shows in the images only late
+  rules-visible-yielding  rules-visible-cautious that never goes first onto a contested
+              intersection (RulesDriver(go_first=False)): it brakes for every car it sees contest
+              it, also where it can no longer stop before it
   cruise      the rules driver without its intersection rules: it keeps its lane at 7.9 m/s and
               brakes only for the car ahead in its lane (what the learned agents are seen doing)
   state       DQN on the state vector alone (observations=[state], MultiSensorExtractor's MLP)
@@ -51,6 +54,7 @@ evaluation seeds for
   state-teacher-visible  teacher-visible on the state vector alone: what the images add to a
               learner taught by the same labels
   teacher-visible-cautious  teacher-visible labelled by rules-visible-cautious
+  teacher-visible-yielding  teacher-visible labelled by rules-visible-yielding
 
 Every DQN agent is train.py's preset for the env with only the named change (the agents from
 state to aux-0.01 without the preset's teacher labels: multi is the preset before them), trained through
@@ -130,6 +134,7 @@ AGENTS["teacher"] = ({}, {"auxiliary": {"label": "rules-action", "weight": 1.0}}
 AGENTS["teacher-visible-lidar-40m"] = (AGENTS["lidar-40m"][0], AGENTS["teacher-visible"][1])
 AGENTS["state-teacher-visible"] = (AGENTS["state"][0], AGENTS["teacher-visible"][1])
 AGENTS["teacher-visible-cautious"] = ({}, {"auxiliary": {"label": "rules-visible-cautious-action", "weight": 1.0}})
+AGENTS["teacher-visible-yielding"] = ({}, {"auxiliary": {"label": "rules-visible-yielding-action", "weight": 1.0}})
 DRIVERS = ["random", *TEACHERS, "cruise"]  # no training: random actions, the teachers, the lane keeper
 NAMES = [*DRIVERS, *AGENTS]
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 
 from sb3_cv_rl.cli import main, train_main
+from sb3_cv_rl.training.demonstrations import TEACHERS
 
 
 def check_usage_error(capsys, tmp_path, argv, *fragments, entry=main):
@@ -152,7 +153,7 @@ def test_a_full_disk_mid_run_is_one_line_and_leaves_no_half_written_folder(capsy
     assert not any((tmp_path / "out").rglob("*.partial"))
 
 
-@pytest.mark.parametrize("teacher", ["rules", "rules-visible", "rules-visible-cautious"])
+@pytest.mark.parametrize("teacher", list(TEACHERS))
 def test_demonstrations_by_a_teacher_that_cannot_drive_the_env_are_refused(capsys, tmp_path, teacher):
     check_usage_error(capsys, tmp_path, TRAIN + ["--env", "CartPole-v1", "--output", str(tmp_path / "out"),
                                                  "--hyperparams", f"demonstrations={{teacher: {teacher}, steps: 100}}"],

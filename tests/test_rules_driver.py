@@ -55,15 +55,24 @@ def test_it_slows_and_stops_only_for_a_contested_intersection(monkeypatch):
     assert ahead(10.0, [0], 0.0) == 2  # ... too late to stop, and no car it sees holds it: go first
 
 
-def test_the_cautious_driver_crosses_a_free_intersection_at_5_5_m_s(monkeypatch):
-    env = gym.make("sb3_cv_rl/Driving-v0", observations=["state"])
-    env.reset(seed=0)
+def _acceleration_for(monkeypatch):
+    """``acceleration(driver, speed, distance, holders, asks_in)``: the class of acceleration
+    (0 brake, 1 hold, 2 accelerate) ``driver`` picks at ``speed`` with the route's next
+    intersection ``distance`` ahead, held by ``holders`` and asked for by a crossing car in
+    ``asks_in`` seconds."""
 
     def acceleration(driver, speed, distance, holders, asks_in=math.inf):
         monkeypatch.setattr(rules_driver, "next_intersection", lambda world: Intersection(distance, 0, holders))
         monkeypatch.setattr(rules_driver, "crossing_traffic", lambda world, lane: {1: asks_in})
         return driver.predict({"state": np.array([0.0, 0.0, speed, 0.0], np.float32)})[0] // 3
 
+    return acceleration
+
+
+def test_the_cautious_driver_crosses_a_free_intersection_at_5_5_m_s(monkeypatch):
+    env = gym.make("sb3_cv_rl/Driving-v0", observations=["state"])
+    env.reset(seed=0)
+    acceleration = _acceleration_for(monkeypatch)
     cautious, bold = RulesDriver(env, cautious=True), RulesDriver(env)
     assert rules_driver.CAUTIOUS_SPEED == 5.5
     assert [acceleration(cautious, v, 20.0, []) for v in (5.0, 5.5, 6.0)] == [2, 1, 0]  # free: to 5.5 m/s
@@ -71,6 +80,19 @@ def test_the_cautious_driver_crosses_a_free_intersection_at_5_5_m_s(monkeypatch)
     assert acceleration(cautious, 7.9, 50.0, []) == 1  # no intersection within 40 m: cruise
     assert acceleration(cautious, 5.0, 10.0, [0]) == 0  # held: it stops, as the rules driver does
     assert acceleration(cautious, 5.0, 10.0, [], 0.0) == 2  # too late to stop, nobody holds it: go first
+
+
+def test_the_yielding_driver_brakes_where_the_rules_driver_goes_first(monkeypatch):
+    env = gym.make("sb3_cv_rl/Driving-v0", observations=["state"])
+    env.reset(seed=0)
+    acceleration = _acceleration_for(monkeypatch)
+    yielding, bold = RulesDriver(env, go_first=False), RulesDriver(env)
+    assert acceleration(yielding, 5.0, 10.0, [], 0.0) == 0  # too late to stop, nobody holds it: brake all the same
+    assert acceleration(bold, 5.0, 10.0, [], 0.0) == 2  # ... where the rules driver goes first
+    assert acceleration(yielding, 5.0, 14.0, [], 0.0) == 0  # it can still stop: both brake
+    assert acceleration(yielding, 5.0, 10.0, [0]) == 0  # held: both stop
+    assert acceleration(yielding, 4.0, 30.0, [], 0.0) == 2  # contested, far: up to the approach speed, 5 m/s
+    assert acceleration(yielding, 7.9, 20.0, [], math.inf) == 1  # free: it crosses as the rules driver does
 
 
 def _ego_before_an_intersection(**kwargs):

@@ -44,12 +44,13 @@ def test_a_car_behind_the_ego_is_out_of_the_dashcam():
     assert seen.camera_px == 0 and seen.lidar_px > 0  # the LIDAR image has 12 m behind the ego
 
 
-@pytest.mark.parametrize("name", ["rules-visible", "rules-visible-cautious"])
+@pytest.mark.parametrize("name", ["rules-visible", "rules-visible-cautious", "rules-visible-yielding"])
 def test_the_rules_visible_teachers_react_only_to_the_cars_their_images_show(name):
     teacher = build_teacher(name, _ego_with_car_ahead(10.0))
     assert isinstance(teacher, RulesDriver)
     assert teacher.sees is not None and teacher.sees([0, 1]) == [0]
-    assert teacher.cautious == (name == "rules-visible-cautious")
+    assert teacher.cautious == (name != "rules-visible")
+    assert teacher.go_first == (name != "rules-visible-yielding")
 
 
 def test_the_rules_visible_teacher_refuses_an_env_it_cannot_drive():

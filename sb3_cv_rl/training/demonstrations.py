@@ -48,6 +48,7 @@ TEACHERS: dict[str, Callable[[], Any]] = {
     "rules": _from_rules_driver("RulesDriver"),
     "rules-visible": _from_rules_driver("sighted_rules_driver"),
     "rules-visible-cautious": _from_rules_driver("sighted_rules_driver", cautious=True),
+    "rules-visible-yielding": _from_rules_driver("sighted_rules_driver", cautious=True, go_first=False),
 }
 #: The teacher's episodes are seeded apart from training's (0), evaluation's and best-model's.
 DEMO_SEED_OFFSET = 30_000

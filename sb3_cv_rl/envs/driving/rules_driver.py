@@ -11,7 +11,9 @@ contested intersection it slows to 5 m/s and stops before it, or, if it can no l
 no car holds one yet, accelerates to get onto its connector first. It brakes for the car ahead
 in its lane. ``sees=`` limits the cars it reacts to, e.g. to those its observation shows;
 ``cautious=True`` crosses free intersections at 5.5 m/s too, which leaves time to stop for a car
-that shows only late.
+that shows only late; ``go_first=False`` never accelerates onto a contested intersection: it
+brakes for every car that contests it, so that its action no longer flips from braking to
+accelerating at the distance it could last stop, a distance its images hardly show.
 """
 
 from __future__ import annotations
@@ -114,10 +116,13 @@ class RulesDriver:
     :param cautious: True: cross an intersection it finds free at ``CAUTIOUS_SPEED`` (5.5 m/s)
         instead of cruising speed, so that a car it does not see yet, and will have to stop for
         when it does, finds it slow enough to stop.
+    :param go_first: False: brake for a contested intersection also when it is too late to stop
+        before it, instead of accelerating to be on its connector before the crossing car asks.
     """
 
     def __init__(self, env: gym.Env, intersections: bool = True,
-                 sees: Callable[[list[int]], list[int]] | None = None, cautious: bool = False) -> None:
+                 sees: Callable[[list[int]], list[int]] | None = None, cautious: bool = False,
+                 go_first: bool = True) -> None:
         world: Any = env.unwrapped
         config: Any = getattr(world, "config", None)
         if not hasattr(world, "_simulation") or not getattr(config, "discrete", False) \
@@ -127,7 +132,7 @@ class RulesDriver:
         self.world = world
         self.n_steer = len(config.discrete_steer)
         self.braking, self.acceleration = -config.discrete_acc[0], config.discrete_acc[2]  # [m/s^2]
-        self.intersections, self.sees, self.cautious = intersections, sees, cautious
+        self.intersections, self.sees, self.cautious, self.go_first = intersections, sees, cautious, go_first
 
     def target_speed(self, speed: float) -> tuple[float, bool]:
         """The speed to hold for the intersection ahead, and whether to brake for it now."""
@@ -141,7 +146,7 @@ class RulesDriver:
         if not cars:
             return CAUTIOUS_SPEED if self.cautious else CRUISE_SPEED, False
         stopping = speed * speed / (2 * self.braking)
-        if set(cars) & set(ahead.holders) or ahead.distance > stopping:
+        if set(cars) & set(ahead.holders) or ahead.distance > stopping or not self.go_first:
             return APPROACH_SPEED, ahead.distance < stopping + STOP_MARGIN
         return math.inf, False  # too late to stop and no car holds it yet: be on the connector first
 
@@ -158,13 +163,14 @@ class RulesDriver:
         return accelerate * self.n_steer + steer, None
 
 
-def sighted_rules_driver(env: gym.Env, cautious: bool = False) -> RulesDriver:
+def sighted_rules_driver(env: gym.Env, cautious: bool = False, go_first: bool = True) -> RulesDriver:
     """The rules driver that reacts at intersections only to the traffic cars that the env's
     LIDAR or dashcam image shows (:class:`~sb3_cv_rl.envs.driving.visibility.SensorView`): what
     a driver with perfect perception of the observation's images, and no memory, can do.
-    ``cautious``: :class:`RulesDriver`'s."""
+    ``cautious``, ``go_first``: :class:`RulesDriver`'s."""
     from sb3_cv_rl.envs.driving.visibility import SensorView
 
-    driver = RulesDriver(env, cautious=cautious)  # refuses an env it cannot drive before the sensors are built
+    # RulesDriver refuses an env it cannot drive before the sensors are built
+    driver = RulesDriver(env, cautious=cautious, go_first=go_first)
     driver.sees = SensorView(driver.world).shown
     return driver
