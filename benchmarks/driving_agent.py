@@ -55,6 +55,8 @@ evaluation seeds for
               learner taught by the same labels
   teacher-visible-cautious  teacher-visible labelled by rules-visible-cautious
   teacher-visible-yielding  teacher-visible labelled by rules-visible-yielding
+  teacher-visible-cautious-w3, -w10  teacher-visible-cautious with the labels' loss at weight 3
+              or 10 instead of 1: nearer to cloning the teacher
 
 Every DQN agent is train.py's preset for the env with only the named change (the agents from
 state to aux-0.01 without the preset's teacher labels: multi is the preset before them), trained through
@@ -135,6 +137,10 @@ AGENTS["teacher-visible-lidar-40m"] = (AGENTS["lidar-40m"][0], AGENTS["teacher-v
 AGENTS["state-teacher-visible"] = (AGENTS["state"][0], AGENTS["teacher-visible"][1])
 AGENTS["teacher-visible-cautious"] = ({}, {"auxiliary": {"label": "rules-visible-cautious-action", "weight": 1.0}})
 AGENTS["teacher-visible-yielding"] = ({}, {"auxiliary": {"label": "rules-visible-yielding-action", "weight": 1.0}})
+#: teacher-visible-cautious with its labels' loss at 3 and 10 times the weight: nearer to cloning its teacher.
+AGENTS["teacher-visible-cautious-w3"] = ({}, {"auxiliary": {"label": "rules-visible-cautious-action", "weight": 3.0}})
+AGENTS["teacher-visible-cautious-w10"] = ({}, {"auxiliary": {"label": "rules-visible-cautious-action",
+                                                              "weight": 10.0}})
 DRIVERS = ["random", *TEACHERS, "cruise"]  # no training: random actions, the teachers, the lane keeper
 NAMES = [*DRIVERS, *AGENTS]
 
