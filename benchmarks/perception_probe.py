@@ -3,10 +3,11 @@ brakes for a contested intersection? A supervised probe, apart from reinforcemen
 
 The drives are the `cruise` driver's (lane keeping at 7.9 m/s, braking only for the car ahead:
 what the learned agents are seen doing), or with --driver teacher the teacher's own, with
---epsilon of the actions random; they do not depend on the images, so every image size gets
-the same drives. On the cruise driver's drives the ego meets every intersection at 7.9 m/s,
-where a cautious teacher brakes for free and contested ones alike; on the teacher's own it
-meets them at the teacher's speeds, where only the contested ones call for braking. Every observation is labelled
+--epsilon of the actions random. The cruise driver's do not depend on the images, so every
+image size gets the same drives; on them the ego meets every intersection at 7.9 m/s, where a
+cautious teacher brakes for free and contested ones alike. On the teacher's own the ego meets
+them at the teacher's speeds, where only the contested ones call for braking (a sighted
+teacher sees what images of the probe's size show). Every observation is labelled
 with the action --teacher (rules-visible: the preset's label) would take there (TeacherAction)
 and with the simulator's intersection label. Each probe is a MultiSensorExtractor and the
 preset's Q-network head (Linear 256, ReLU, 9 outputs) trained with cross-entropy on the first
