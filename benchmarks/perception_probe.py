@@ -67,13 +67,17 @@ def parse_probe(text: str) -> tuple[str, int, int]:
     return cnn, int(size), int(stack or 1)
 
 
+def probe_env(obs_size: int, stack: int) -> Any:
+    """The driving env with images of ``obs_size`` pixels and the last ``stack`` frames of every key."""
+    return make_env(ENV_ID, {"obs_size": obs_size, "frame_stack": stack})
+
+
 def collect(obs_size: int, stack: int, steps: int, seed: int, epsilon: float,
             teacher: str, driver_name: str) -> tuple[Any, dict[str, np.ndarray], np.ndarray]:
     """The observations (images of ``obs_size`` pixels, the last ``stack`` frames) of ``steps``
     steps of the drives of ``driver_name`` (``cruise`` or ``teacher``) from episodes seeded
     ``seed``, and per step (intersection label, the action of ``teacher``, a name of TEACHERS)."""
-    env_kwargs = {"obs_size": obs_size, "frame_stack": stack}
-    env = IntersectionLabel(TeacherAction(make_env(ENV_ID, env_kwargs), TEACHERS[teacher]()))
+    env = IntersectionLabel(TeacherAction(probe_env(obs_size, stack), TEACHERS[teacher]()))
     driver = RulesDriver(env, intersections=False)
     rng = np.random.default_rng(seed)
     space = env.observation_space
@@ -171,7 +175,7 @@ def main() -> None:
         parser.error(f"--epsilon {args.epsilon}: give a share from 0 to 1")
     for cnn, size, stack in probes:  # an image size the env refuses, or too small for the CNN: before any drive
         try:
-            Probe(make_env(ENV_ID, {"obs_size": size, "frame_stack": stack}).observation_space, cnn)
+            Probe(probe_env(size, stack).observation_space, cnn)
         except ValueError as error:
             parser.error(f"probe {cnn}@{size}x{stack}: {error}")
     torch.set_num_threads(1)
@@ -197,7 +201,7 @@ def main() -> None:
         driving = "–"
         if args.drive_episodes:
             probe.eval()
-            result = evaluate(probe, make_env(ENV_ID, {"obs_size": size, "frame_stack": stack}), args.drive_episodes,
+            result = evaluate(probe, probe_env(size, stack), args.drive_episodes,
                               seed=args.seed + EVAL_SEED_OFFSET).summary()
             driving = f"{result['route_completion']:.3f} / {result['collision_rate']:.2f}"
         measured = (("training", train_obs, train_labels), ("test", test_obs, test_labels))
