@@ -57,6 +57,13 @@ evaluation seeds for
   teacher-visible-yielding  teacher-visible labelled by rules-visible-yielding
   teacher-visible-cautious-w3, -w10  teacher-visible-cautious with the labels' loss at weight 3
               or 10 instead of 1: nearer to cloning the teacher
+  teacher-visible-shift, teacher-visible-cautious-shift  teacher-visible and
+              teacher-visible-cautious with DrQ's augmentation: in every gradient step each image
+              is shifted by up to 4 pixels (MultiSensorExtractor(image_shift=4)); acting and
+              evaluating see the images as they are
+  teacher-visible-cautious-drives  teacher-visible-cautious where the teacher also drives a
+              share of the training episodes (DAgger's mixture): half of them at the start,
+              falling linearly to none at 100,000 steps (auxiliary.teacher_drives: 0.5)
 
 Every DQN agent is train.py's preset for the env with only the named change (the agents from
 state to aux-0.01 without the preset's teacher labels: multi is the preset before them), trained through
@@ -141,6 +148,13 @@ AGENTS["teacher-visible-yielding"] = ({}, {"auxiliary": {"label": "rules-visible
 AGENTS["teacher-visible-cautious-w3"] = ({}, {"auxiliary": {"label": "rules-visible-cautious-action", "weight": 3.0}})
 AGENTS["teacher-visible-cautious-w10"] = ({}, {"auxiliary": {"label": "rules-visible-cautious-action",
                                                               "weight": 10.0}})
+#: teacher-visible and teacher-visible-cautious with DrQ's random shift of the images in training.
+SHIFTED_POLICY = {"policy_kwargs": {"features_extractor_class": "MultiSensorExtractor",
+                                    "features_extractor_kwargs": {"cnn": "small", "image_shift": 4}, "net_arch": [256]}}
+AGENTS["teacher-visible-shift"] = ({}, {**AGENTS["teacher-visible"][1], **SHIFTED_POLICY})
+AGENTS["teacher-visible-cautious-shift"] = ({}, {**AGENTS["teacher-visible-cautious"][1], **SHIFTED_POLICY})
+AGENTS["teacher-visible-cautious-drives"] = ({}, {"auxiliary": {"label": "rules-visible-cautious-action", "weight": 1.0,
+                                                                  "teacher_drives": 0.5}})
 DRIVERS = ["random", *TEACHERS, "cruise"]  # no training: random actions, the teachers, the lane keeper
 NAMES = [*DRIVERS, *AGENTS]
 

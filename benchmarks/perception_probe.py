@@ -102,11 +102,12 @@ def collect(obs_size: int, stack: int, steps: int, seed: int, epsilon: float,
 class Probe(torch.nn.Module):
     """A MultiSensorExtractor and the preset's Q-network head, giving 9 action logits."""
 
-    def __init__(self, space: Any, cnn: str) -> None:
+    def __init__(self, space: Any, cnn: str, image_shift: int = 0) -> None:
         super().__init__()
         keys = ["state"] if cnn == "state" else None
         self.space = space
-        self.extractor = MultiSensorExtractor(space, cnn="small" if cnn == "state" else cnn, keys=keys)
+        self.extractor = MultiSensorExtractor(space, cnn="small" if cnn == "state" else cnn, keys=keys,
+                                              image_shift=image_shift)
         self.head = torch.nn.Sequential(torch.nn.Linear(self.extractor.features_dim, 256), torch.nn.ReLU(),
                                         torch.nn.Linear(256, len(ACTION_CLASSES)))
 
@@ -128,9 +129,10 @@ def batches(n: int, batch_size: int, rng: np.random.Generator | None = None):
 
 
 def train_probe(cnn: str, space: Any, data: dict[str, np.ndarray], labels: np.ndarray, epochs: int,
-                seed: int) -> Probe:
+                seed: int, image_shift: int = 0) -> Probe:
+    """A probe trained on ``labels``' actions, returned in eval mode (images as they are)."""
     torch.manual_seed(seed)
-    probe = Probe(space, cnn)
+    probe = Probe(space, cnn, image_shift)
     optimizer = torch.optim.Adam(probe.parameters(), lr=3e-4)
     rng = np.random.default_rng(seed)
     targets = torch.as_tensor(labels[:, 1])
@@ -140,7 +142,7 @@ def train_probe(cnn: str, space: Any, data: dict[str, np.ndarray], labels: np.nd
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
-    return probe
+    return probe.eval()
 
 
 @torch.no_grad()
@@ -163,6 +165,8 @@ def main() -> None:
                         help="whose drives: the cruise driver's or the teacher's own (cruise)")
     parser.add_argument("--drive-episodes", type=int, default=0,
                         help="episodes each probe drives after training, seeded 10,000 + SEED (0: none)")
+    parser.add_argument("--image-shift", type=int, default=0,
+                        help="DrQ's augmentation while training: shift the images by up to N pixels (0: none)")
     parser.add_argument("--seed", type=int, default=0, help="training drives seeded SEED, test SEED + 1,000 (0)")
     args = parser.parse_args()
     try:
@@ -171,6 +175,8 @@ def main() -> None:
         parser.error(str(error))
     if args.drive_episodes < 0:
         parser.error(f"--drive-episodes {args.drive_episodes}: give a number of episodes >= 0")
+    if args.image_shift < 0:
+        parser.error(f"--image-shift {args.image_shift}: give a number of pixels >= 0")
     if not 0 <= args.epsilon <= 1:
         parser.error(f"--epsilon {args.epsilon}: give a share from 0 to 1")
     for cnn, size, stack in probes:  # an image size the env refuses, or too small for the CNN: before any drive
@@ -181,7 +187,8 @@ def main() -> None:
     torch.set_num_threads(1)
 
     print(f"Probes trained on {args.train_steps:,} steps ({args.epochs} epochs), measured there and on "
-          f"{args.test_steps:,} others; the teacher is {args.teacher}, the drives the {args.driver} driver's\n")
+          f"{args.test_steps:,} others; the teacher is {args.teacher}, the drives the {args.driver} driver's"
+          + (f"; images shifted by up to {args.image_shift} pixels in training" if args.image_shift else "") + "\n")
     print("| probe | drives | action alike | none: acceleration alike | free: acceleration alike "
           "| contested: acceleration alike | contested: teacher brakes (steps) | contested: the probe brakes too "
           "| training (s) | driving: route completion / collisions |")
@@ -195,12 +202,11 @@ def main() -> None:
                                               args.epsilon, args.teacher, args.driver))}
         (space, train_obs, train_labels), (_, test_obs, test_labels) = drives[size, stack]
         start = time.perf_counter()
-        probe = train_probe(cnn, space, train_obs, train_labels, args.epochs, args.seed)
+        probe = train_probe(cnn, space, train_obs, train_labels, args.epochs, args.seed, args.image_shift)
         seconds = time.perf_counter() - start
         name = cnn if cnn == "state" else f"{cnn}@{size}" + (f"x{stack}" if stack > 1 else "")
         driving = "–"
         if args.drive_episodes:
-            probe.eval()
             result = evaluate(probe, probe_env(size, stack), args.drive_episodes,
                               seed=args.seed + EVAL_SEED_OFFSET).summary()
             driving = f"{result['route_completion']:.3f} / {result['collision_rate']:.2f}"

@@ -99,8 +99,9 @@ def aux_model(weight: float = 1.0, teacher: bool = False, **kwargs):
     if teacher:
         kwargs = {"aux_loss": "large_margin", "aux_margin": 0.5, **kwargs}
     kwargs = {"aux_classes": 2, **kwargs}
+    kwargs = {"learning_starts": 64, **kwargs}
     return AuxiliaryDQN("MultiInputPolicy", vec_env, aux_weight=weight, learning_rate=1e-3,
-                        buffer_size=500, learning_starts=64, batch_size=32, seed=0,
+                        buffer_size=500, batch_size=32, seed=0,
                         replay_buffer_class=LeanDictReplayBuffer, replay_buffer_kwargs={"label_key": key},
                         policy_kwargs=dict(net_arch=[16]), **kwargs)
 
@@ -192,9 +193,27 @@ def test_action_labels_make_the_teachers_action_the_greedy_one_only_through_thei
 
 def test_action_labels_need_one_class_per_action_and_the_loss_must_be_known():
     for kwargs, message in (({"aux_classes": 3}, "must be the env's 2 actions"), ({"aux_loss": "hinge"}, "aux_loss"),
-                            ({"aux_margin": -1.0}, "aux_margin")):
+                            ({"aux_margin": -1.0}, "aux_margin"), ({"teacher_drives": 1.5}, "teacher_drives=1.5")):
         with pytest.raises(ValueError, match=message):
             aux_model(teacher=True, **kwargs)
+    with pytest.raises(ValueError, match="teacher_drives needs labels that are a teacher's actions"):
+        aux_model(teacher_drives=0.5)  # class labels: there is no teacher to drive
+
+
+def test_the_teacher_drives_its_share_of_the_episodes_and_the_buffer_keeps_what_was_done():
+    # 40 episodes of 10 steps; the learner acts at random (learning starts after the run); the
+    # teacher's share of the episodes falls from 1 at the first step to 0 at step 200
+    model = aux_model(weight=0.0, teacher=True, teacher_drives=1.0, learning_starts=1000)
+    model.learn(400)
+    buffer = model.replay_buffer
+    labels, actions = buffer.labels[:400, 0], buffer.actions[:400, 0, 0]
+    known = labels >= 0
+    assert known.sum() == 360  # every episode's first observation (from reset) is unlabelled
+    assert (actions[:10][known[:10]] == labels[:10][known[:10]]).all()  # the first episode is the teacher's
+    followed = [(actions[s:s + 10] == labels[s:s + 10])[known[s:s + 10]].all() for s in range(0, 400, 10)]
+    assert 5 <= sum(followed[:20]) <= 17  # about half of the episodes before step 200 (10.5 expected)
+    assert sum(followed[20:]) == 0  # after it, none: the learner's random actions
+    assert 0.1 < model.progress_figures()["teacher drives"] < 0.4  # of the 400 steps (0.24 expected)
 
 
 def test_saves_load_with_plain_dqn_and_hold_no_head(tmp_path):
@@ -271,7 +290,8 @@ def test_the_teacher_action_label_is_the_teachers_action_on_the_observation_retu
 
 
 @pytest.mark.parametrize("auxiliary", [{"label": "intersection", "weight": 0.5},
-                                       {"label": "rules-visible-action", "weight": 0.5, "margin": 0.3}])
+                                       {"label": "rules-visible-action", "weight": 0.5, "margin": 0.3,
+                                        "teacher_drives": 0.5}])
 def test_a_run_with_an_auxiliary_label_records_it_and_loads_with_dqn(tmp_path, auxiliary):
     import yaml
     from stable_baselines3 import DQN
@@ -288,7 +308,8 @@ def test_a_run_with_an_auxiliary_label_records_it_and_loads_with_dqn(tmp_path, a
     assert config["auxiliary"] == auxiliary
     assert recorded_preset(config).auxiliary == plan_run(settings).preset.auxiliary  # what --resume reads
     if "margin" in auxiliary:
-        assert plan_run(settings).preset.auxiliary.learner_kwargs()["aux_margin"] == 0.3
+        learner_kwargs = plan_run(settings).preset.auxiliary.learner_kwargs()
+        assert (learner_kwargs["aux_margin"], learner_kwargs["teacher_drives"]) == (0.3, 0.5)
     model = DQN.load(run_dir / "model.zip")
     assert model.num_timesteps == 600
 

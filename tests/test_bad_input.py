@@ -172,6 +172,8 @@ def test_bad_demonstrations_are_refused_before_anything_is_written(capsys, tmp_p
     ("{label: intersection, weight: null}", "auxiliary.weight must be a number >= 0, got None"),
     ("{label: rules-action, margin: -1}", "auxiliary.margin must be a number >= 0"),
     ("{label: intersection, margin: 0.5}", "auxiliary.margin is for action labels (rules-action, "),
+    ("{label: rules-action, teacher_drives: 2}", "auxiliary.teacher_drives is a probability from 0 to 1, got 2"),
+    ("{label: intersection, teacher_drives: 0.5}", "auxiliary.teacher_drives is for action labels (rules-action, "),
     ("{label: intersection, size: 3}", "auxiliary key"),
     ("intersection", "auxiliary must be a mapping"),
 ])

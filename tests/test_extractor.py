@@ -260,7 +260,8 @@ def test_a_saved_model_loads_in_a_fresh_process_with_the_same_actions(tmp_path):
     env = gym.make("sb3_cv_rl/Driving-v0")
     model = DQN("MultiInputPolicy", env, learning_starts=50, buffer_size=300, batch_size=16, seed=0, device="cpu",
                 policy_kwargs=dict(features_extractor_class=MultiSensorExtractor,
-                                   features_extractor_kwargs=dict(cnn={"camera": "small", "lidar": "book"})))
+                                   features_extractor_kwargs=dict(cnn={"camera": "small", "lidar": "book"},
+                                                              image_shift=4)))  # the shift is saved with the kwargs
     model.learn(100)
     model.save(tmp_path / "model.zip")
     obs, _ = env.reset(seed=5)

@@ -24,13 +24,23 @@ teacher's action above every other on the Q-values themselves,
 
 on every labelled state the learner's own drives visit (the teacher labels them as the learner
 drives, as in DAgger, Ross et al. 2011), where DQfD has it on the teacher's drives alone.
+
+With action labels, ``teacher_drives`` also lets the teacher drive a share of the training
+episodes, as DAgger's mixture policy does: each episode is the teacher's with a probability
+that starts at ``teacher_drives`` and falls linearly to 0 at half the training steps. In the
+teacher's episodes every action is the labelled one (the episode's first, whose label is
+unknown, is the learner's), and the replay buffer stores what was done. The TD loss then sees
+the returns of the teacher's choices, e.g. braking for a contested intersection and surviving
+it, which a learner that seldom makes them rarely sees.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 import torch as th
+from stable_baselines3.common.utils import LinearSchedule
 from torch import nn
 from torch.nn import functional as F
 
@@ -55,11 +65,14 @@ class AuxiliaryDQN(DoubleDQN):
     :param aux_loss: ``"cross_entropy"``: a linear head on the features predicts the label;
         ``"large_margin"``: the labels are a teacher's actions, ranked first on the Q-values.
     :param aux_margin: the large margin ``l``, in the Q-values' units (``"large_margin"`` only).
+    :param teacher_drives: the probability, at the start, that a training episode is driven by
+        the teacher whose actions the labels are; it falls linearly to 0 at half the steps
+        (``"large_margin"`` only; default 0: the learner drives every episode).
     Every other argument is SB3 ``DQN``'s.
     """
 
     def __init__(self, *args: Any, aux_classes: int = 3, aux_weight: float = 1.0, aux_loss: str = "cross_entropy",
-                 aux_margin: float = 0.8, **kwargs: Any) -> None:
+                 aux_margin: float = 0.8, teacher_drives: float = 0.0, **kwargs: Any) -> None:
         if isinstance(aux_classes, bool) or not isinstance(aux_classes, int) or aux_classes < 2:
             raise ValueError(f"aux_classes={aux_classes!r}: expected an int >= 2")
         for name, value in (("aux_weight", aux_weight), ("aux_margin", aux_margin)):
@@ -67,8 +80,14 @@ class AuxiliaryDQN(DoubleDQN):
                 raise ValueError(f"{name}={value!r}: expected a number >= 0")
         if aux_loss not in AUX_LOSSES:
             raise ValueError(f"aux_loss={aux_loss!r}: expected one of {', '.join(AUX_LOSSES)}")
+        if isinstance(teacher_drives, bool) or not isinstance(teacher_drives, (int, float)) \
+                or not 0 <= teacher_drives <= 1:
+            raise ValueError(f"teacher_drives={teacher_drives!r}: expected a probability from 0 to 1")
+        if teacher_drives and aux_loss != "large_margin":
+            raise ValueError("teacher_drives needs labels that are a teacher's actions (aux_loss='large_margin')")
         self.aux_classes, self.aux_weight, self.aux_loss, self.aux_margin = \
             aux_classes, float(aux_weight), aux_loss, float(aux_margin)
+        self.teacher_drives = float(teacher_drives)
         super().__init__(*args, **kwargs)
 
     def _setup_model(self) -> None:
@@ -92,9 +111,43 @@ class AuxiliaryDQN(DoubleDQN):
             self.aux_optimizer = self.policy.optimizer_class(  # type: ignore[call-arg]
                 self.aux_head.parameters(), lr=self.lr_schedule(1.0), **self.policy.optimizer_kwargs)
         self._confusion = th.zeros((self.aux_classes, self.aux_classes), dtype=th.int64)
+        self._teacher_share = LinearSchedule(self.teacher_drives, 0.0, end_fraction=0.5)
+        self._drive_rng = np.random.default_rng(self.seed)
+        # per env: whether the teacher drives its episode, and the label of its last observation
+        self._teacher_driving = np.zeros(0, dtype=bool)
+        self._next_labels = np.full(0, -1)  # sized at the first step
+        self._steps_driven = np.zeros(2, dtype=np.int64)  # (by the teacher, in all) since the last report
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "aux_head", "aux_optimizer", "_confusion"]
+        return [*super()._excluded_save_params(), "aux_head", "aux_optimizer", "_confusion", "_teacher_share",
+                "_drive_rng", "_teacher_driving", "_next_labels", "_steps_driven"]
+
+    def _sample_action(self, learning_starts: int, action_noise: Any = None,
+                       n_envs: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        """The learner's ε-greedy actions, but the teacher's (the labels of the observations) in
+        the episodes it drives."""
+        actions, buffer_actions = super()._sample_action(learning_starts, action_noise, n_envs)
+        if len(self._next_labels) != n_envs:  # a loaded model's first steps
+            self._teacher_driving = self._drive_rng.random(n_envs) < self.teacher_drives
+            self._next_labels = np.full(n_envs, -1)
+        driven = self._teacher_driving & (self._next_labels >= 0)
+        self._steps_driven += (int(driven.sum()), n_envs)
+        if driven.any():
+            actions = np.where(driven, self._next_labels, actions)
+            buffer_actions = np.where(driven, self._next_labels, buffer_actions)
+        return actions, buffer_actions
+
+    def _store_transition(self, replay_buffer: Any, buffer_action: np.ndarray, new_obs: Any, reward: np.ndarray,
+                          dones: np.ndarray, infos: list[dict[str, Any]]) -> None:
+        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+        if not self.teacher_drives:
+            return
+        key = self.replay_buffer_kwargs["label_key"]
+        # a finished episode's next observation is the reset's, whose label is unknown
+        self._next_labels = np.array([-1 if done else int(info.get(key, -1)) for info, done in zip(infos, dones)])
+        share = self._teacher_share(self._current_progress_remaining)
+        restarted = np.asarray(dones, dtype=bool)
+        self._teacher_driving[restarted] = self._drive_rng.random(int(restarted.sum())) < share
 
     def optimizers(self) -> list[th.optim.Optimizer]:
         return [*super().optimizers(), *([] if self.aux_optimizer is None else [self.aux_optimizer])]
@@ -129,14 +182,19 @@ class AuxiliaryDQN(DoubleDQN):
         """How well the head (or, for action labels, the greedy action) has predicted the labels
         of its batches since the last call: the accuracy and each class's recall (the share of
         its rows predicted as it; for action labels only the accuracy, the agreement with the
-        teacher), for the training's progress line. Resets the counts."""
+        teacher, and with ``teacher_drives`` the share of the steps the teacher drove), for the
+        training's progress line. Resets the counts."""
         confusion, self._confusion = self._confusion, th.zeros_like(self._confusion)
+        (by_teacher, steps), self._steps_driven = self._steps_driven, np.zeros_like(self._steps_driven)
+        driven: dict[str, float] = {}
+        if self.teacher_drives and steps:
+            driven["teacher drives"] = float(by_teacher / steps)
         rows = confusion.sum(dim=1)
         if int(rows.sum()) == 0:
-            return {}
+            return driven
         accuracy = float(confusion.diag().sum() / rows.sum())
         if self.aux_head is None:
-            return {"teacher agreement": accuracy}
+            return {"teacher agreement": accuracy, **driven}
         figures = {"aux accuracy": accuracy}
         for label in th.nonzero(rows).flatten().tolist():
             figures[f"recall {label}"] = float(confusion[label, label] / rows[label])

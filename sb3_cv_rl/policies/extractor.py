@@ -17,6 +17,7 @@ from stable_baselines3.common.preprocessing import (
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
+from sb3_cv_rl.policies.augmentation import RandomShift
 from sb3_cv_rl.policies.cnn import CNN_BODIES, CNN_OUTPUT_DIMS, DEFAULT_CUSTOM_OUTPUT_DIM
 
 FUSIONS = ("concat", "sum")
@@ -27,11 +28,14 @@ CnnChoice = str | type[nn.Module]
 
 class ImageBranch(nn.Module):
     """A CNN body, then ``Linear`` + ReLU to ``output_dim`` features; channel-last images are
-    turned channel-first on the way in."""
+    turned channel-first on the way in, and in training mode shifted by up to ``shift`` pixels
+    (:class:`~sb3_cv_rl.policies.augmentation.RandomShift`)."""
 
-    def __init__(self, body: nn.Module, space: spaces.Box, output_dim: int, channels_first: bool) -> None:
+    def __init__(self, body: nn.Module, space: spaces.Box, output_dim: int, channels_first: bool,
+                 shift: int = 0) -> None:
         super().__init__()
         self.channels_first = channels_first
+        self.shift = RandomShift(shift)
         self.body = body
         with torch.no_grad():
             sample = torch.as_tensor(space.sample()[None]).float()
@@ -42,7 +46,7 @@ class ImageBranch(nn.Module):
         return images if self.channels_first else images.permute(0, 3, 1, 2)
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
-        features = self.body(self._to_channels_first(images))
+        features = self.body(self.shift(self._to_channels_first(images)))
         return self.head(features.reshape(features.shape[0], -1))
 
 
@@ -90,6 +94,9 @@ class MultiSensorExtractor(BaseFeaturesExtractor):
     :param keys: the observation keys to use (default all); the others are ignored.
     :param normalized_image: whether images are already floats in [0, 1] (as SB3's
         ``CombinedExtractor``); then a float Box of 3 dims counts as an image too.
+    :param image_shift: DrQ's augmentation: in training mode every image is shifted by up to
+        this many pixels, its border repeated
+        (:class:`~sb3_cv_rl.policies.augmentation.RandomShift`); 0 (default): none.
     """
 
     def __init__(
@@ -103,6 +110,7 @@ class MultiSensorExtractor(BaseFeaturesExtractor):
         fusion_dim: int = 256,
         keys: Sequence[str] | None = None,
         normalized_image: bool = False,
+        image_shift: int = 0,
     ) -> None:
         if not isinstance(observation_space, spaces.Dict):
             raise ValueError(
@@ -133,7 +141,7 @@ class MultiSensorExtractor(BaseFeaturesExtractor):
                     width = cnn_output_dim.get(key) or _default_cnn_width(choice)
                 else:
                     width = cnn_output_dim or _default_cnn_width(choice)
-                branches[key] = _image_branch(f"key {key!r}", space, choice, width)
+                branches[key] = _image_branch(f"key {key!r}", space, choice, width, image_shift)
             elif _is_vector_space(space):
                 width = fusion_dim if fusion == "sum" else mlp_output_dim
                 branches[key] = VectorBranch(get_flattened_obs_dim(space), mlp_hidden, width)
@@ -172,6 +180,7 @@ class ImageExtractor(BaseFeaturesExtractor):
     :param features_dim: width of the ``Linear`` + ReLU after the CNN; default per CNN as in
         :class:`MultiSensorExtractor` (nature 256, book 512, small 128, a custom class 256).
     :param normalized_image: whether images are already floats in [0, 1].
+    :param image_shift: as :class:`MultiSensorExtractor`'s: DrQ's random shift in training mode.
 
     SB3's DQN puts ``net_arch`` hidden layers (``[64, 64]`` by default with any extractor but
     ``NatureCNN``) between the features and the Q-values; ``net_arch=[]`` maps the features
@@ -179,7 +188,7 @@ class ImageExtractor(BaseFeaturesExtractor):
     """
 
     def __init__(self, observation_space: spaces.Space, cnn: CnnChoice = "small",
-                 features_dim: int | None = None, normalized_image: bool = False) -> None:
+                 features_dim: int | None = None, normalized_image: bool = False, image_shift: int = 0) -> None:
         if not (isinstance(observation_space, spaces.Box)
                 and is_image_space(observation_space, check_channels=False, normalized_image=normalized_image)):
             raise ValueError(f"ImageExtractor takes an image Box (3 dimensions, channel-first or channel-last, "
@@ -187,7 +196,7 @@ class ImageExtractor(BaseFeaturesExtractor):
                              f"{observation_space}; for a Dict use MultiSensorExtractor")
         width = _default_cnn_width(cnn) if features_dim is None else features_dim
         super().__init__(observation_space, width)
-        self.branch = _image_branch("observation", observation_space, cnn, width)
+        self.branch = _image_branch("observation", observation_space, cnn, width, image_shift)
 
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
         return self.branch(observations)
@@ -205,7 +214,7 @@ def _default_cnn_width(choice: CnnChoice) -> int:
     return DEFAULT_CUSTOM_OUTPUT_DIM
 
 
-def _image_branch(where: str, space: spaces.Box, choice: Any, width: int) -> ImageBranch:
+def _image_branch(where: str, space: spaces.Box, choice: Any, width: int, shift: int = 0) -> ImageBranch:
     """The branch for one image; ``where`` names it in errors ("key 'camera'", "observation")."""
     channels_first = is_image_space_channels_first(space)
     n_channels = space.shape[0] if channels_first else space.shape[-1]
@@ -220,7 +229,7 @@ def _image_branch(where: str, space: spaces.Box, choice: Any, width: int) -> Ima
         raise ValueError(f"cnn={choice!r} for {where}: expected one of {list(CNN_BODIES)} "
                          "or an nn.Module subclass")
     try:
-        return ImageBranch(body, space, width, channels_first)
+        return ImageBranch(body, space, width, channels_first, shift)
     except RuntimeError as error:
         height, width_px = space.shape[1:] if channels_first else space.shape[:2]
         name = choice if isinstance(choice, str) else choice.__name__

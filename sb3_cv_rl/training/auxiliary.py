@@ -7,6 +7,8 @@ The preset entry is a mapping::
       label: intersection   # a name of LABELS
       weight: 1.0           # the auxiliary loss's weight beside the TD loss
       margin: 0.8           # action labels only: the large margin, in the learner's reward units
+      teacher_drives: 0.5   # action labels only: the share of the episodes the teacher drives at
+                            # the start, falling linearly to 0 at half the steps (default 0)
 
 A class label (``intersection``) is predicted by a head on the features (its cross-entropy);
 an action label (``rules-action``, ``rules-visible-action``: what that teacher would do in the
@@ -76,6 +78,7 @@ class Auxiliary:
     label: str
     weight: float = 1.0
     margin: float | None = None  # action labels only; None: DEFAULT_MARGIN there
+    teacher_drives: float | None = None  # action labels only; None: 0, the learner drives every episode
 
     def learner_kwargs(self) -> dict[str, Any]:
         """The :class:`~sb3_cv_rl.policies.AuxiliaryDQN` arguments these settings give."""
@@ -83,10 +86,12 @@ class Auxiliary:
         kwargs = {"aux_classes": len(label.load()[1]), "aux_weight": self.weight, "aux_loss": label.loss}
         if label.loss == "cross_entropy":
             return kwargs
-        return {**kwargs, "aux_margin": DEFAULT_MARGIN if self.margin is None else self.margin}
+        return {**kwargs, "aux_margin": DEFAULT_MARGIN if self.margin is None else self.margin,
+                "teacher_drives": self.teacher_drives or 0.0}
 
     def recorded(self) -> dict[str, Any]:
-        """The settings as a run's ``config.yaml`` keeps them (a margin only where one applies)."""
+        """The settings as a run's ``config.yaml`` keeps them (a margin and teacher_drives only
+        where given)."""
         return {key: value for key, value in asdict(self).items() if value is not None}
 
     @property
@@ -110,18 +115,23 @@ def parse_auxiliary(value: Any) -> Auxiliary | None:
     :raises UsageError: not a mapping, an unknown key or label, a weight or margin out of range,
         or a margin for a label that is not an action.
     """
-    value = preset_mapping(value, "auxiliary", ("label", "weight", "margin"), error=UsageError)
+    value = preset_mapping(value, "auxiliary", ("label", "weight", "margin", "teacher_drives"), error=UsageError)
     if value is None:
         return None
     label = value.get("label")
     if label not in LABELS:
         raise UsageError(f"auxiliary.label={label!r} is not a label; valid: {', '.join(LABELS)}")
-    weight, margin = value.get("weight", Auxiliary.weight), value.get("margin")
-    numbers = {"weight": weight, **({} if margin is None else {"margin": margin})}  # no margin: the default
+    weight, margin, drives = value.get("weight", Auxiliary.weight), value.get("margin"), value.get("teacher_drives")
+    numbers = {"weight": weight, **{key: number for key, number in (("margin", margin), ("teacher_drives", drives))
+                                    if number is not None}}  # absent: the default
     for key, number in numbers.items():
         if isinstance(number, bool) or not isinstance(number, (int, float)) or not number >= 0:
             raise UsageError(f"auxiliary.{key} must be a number >= 0, got {number!r}")
-    if margin is not None and LABELS[label].loss != "large_margin":
-        actions = ", ".join(name for name, known in LABELS.items() if known.loss == "large_margin")
-        raise UsageError(f"auxiliary.margin is for action labels ({actions}), not {label!r}")
-    return Auxiliary(label, float(weight), None if margin is None else float(margin))
+    if drives is not None and drives > 1:
+        raise UsageError(f"auxiliary.teacher_drives is a probability from 0 to 1, got {drives!r}")
+    for key in ("margin", "teacher_drives"):
+        if key in numbers and LABELS[label].loss != "large_margin":
+            actions = ", ".join(name for name, known in LABELS.items() if known.loss == "large_margin")
+            raise UsageError(f"auxiliary.{key} is for action labels ({actions}), not {label!r}")
+    return Auxiliary(label, float(weight), None if margin is None else float(margin),
+                     None if drives is None else float(drives))
