@@ -98,8 +98,7 @@ def aux_model(weight: float = 1.0, teacher: bool = False, **kwargs):
     vec_env = DummyVecEnv([lambda: wrapper(SmallDictEnv(length=10))])
     if teacher:
         kwargs = {"aux_loss": "large_margin", "aux_margin": 0.5, **kwargs}
-    kwargs = {"aux_classes": 2, **kwargs}
-    kwargs = {"learning_starts": 64, **kwargs}
+    kwargs = {"aux_classes": 2, "learning_starts": 64, **kwargs}
     return AuxiliaryDQN("MultiInputPolicy", vec_env, aux_weight=weight, learning_rate=1e-3,
                         buffer_size=500, batch_size=32, seed=0,
                         replay_buffer_class=LeanDictReplayBuffer, replay_buffer_kwargs={"label_key": key},

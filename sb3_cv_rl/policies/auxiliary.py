@@ -127,7 +127,9 @@ class AuxiliaryDQN(DoubleDQN):
         """The learner's ε-greedy actions, but the teacher's (the labels of the observations) in
         the episodes it drives."""
         actions, buffer_actions = super()._sample_action(learning_starts, action_noise, n_envs)
-        if len(self._next_labels) != n_envs:  # a loaded model's first steps
+        if not self.teacher_drives:
+            return actions, buffer_actions
+        if len(self._next_labels) != n_envs:  # the first step of learning: one entry per env
             self._teacher_driving = self._drive_rng.random(n_envs) < self.teacher_drives
             self._next_labels = np.full(n_envs, -1)
         driven = self._teacher_driving & (self._next_labels >= 0)
