@@ -64,6 +64,10 @@ evaluation seeds for
   teacher-visible-cautious-drives  teacher-visible-cautious where the teacher also drives a
               share of the training episodes (DAgger's mixture): half of them at the start,
               falling linearly to none at 100,000 steps (auxiliary.teacher_drives: 0.5)
+  teacher-visible-traffic-20, teacher-visible-cautious-traffic-20  teacher-visible and
+              teacher-visible-cautious trained among 20 traffic cars instead of 10
+              (train_env_kwargs: twice the steps before a contested intersection); evaluated
+              on the default 10 as every agent
 
 Every DQN agent is train.py's preset for the env with only the named change (the agents from
 state to aux-0.01 without the preset's teacher labels: multi is the preset before them), trained through
@@ -155,6 +159,10 @@ AGENTS["teacher-visible-shift"] = ({}, {**AGENTS["teacher-visible"][1], **SHIFTE
 AGENTS["teacher-visible-cautious-shift"] = ({}, {**AGENTS["teacher-visible-cautious"][1], **SHIFTED_POLICY})
 AGENTS["teacher-visible-cautious-drives"] = ({}, {"auxiliary": {"label": "rules-visible-cautious-action", "weight": 1.0,
                                                                   "teacher_drives": 0.5}})
+#: teacher-visible and teacher-visible-cautious trained in denser traffic, evaluated in the default.
+DENSE_TRAFFIC = {"train_env_kwargs": {"number_of_vehicles": 20}}
+AGENTS["teacher-visible-traffic-20"] = ({}, {**AGENTS["teacher-visible"][1], **DENSE_TRAFFIC})
+AGENTS["teacher-visible-cautious-traffic-20"] = ({}, {**AGENTS["teacher-visible-cautious"][1], **DENSE_TRAFFIC})
 DRIVERS = ["random", *TEACHERS, "cruise"]  # no training: random actions, the teachers, the lane keeper
 NAMES = [*DRIVERS, *AGENTS]
 

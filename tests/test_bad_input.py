@@ -194,3 +194,17 @@ def test_an_auxiliary_label_the_env_cannot_give_or_beside_demonstrations_is_refu
                                                  "--hyperparams", "auxiliary={label: intersection}",
                                                  "demonstrations={teacher: rules, steps: 100}"],
                       "auxiliary and demonstrations cannot be combined")
+
+
+@pytest.mark.parametrize("value, fragments", [
+    ("[20]", ("train_env_kwargs must be a mapping", "number_of_vehicles")),
+    ("{vehicles: 20}", ("train_env_kwargs {'vehicles': 20}", "unknown driving setting(s) vehicles",
+                        "number_of_vehicles")),
+    ("{number_of_vehicles: -1}", ("train_env_kwargs", "number_of_vehicles")),
+    ("{slippery: 1}", ("unknown train_env_kwargs key(s) slippery", "sutton_barto_reward")),
+    ("{observations: [camera, state]}", ("change sb3_cv_rl/Driving-v0's observation or action space", "--env-kwargs")),
+])
+def test_bad_train_env_kwargs(capsys, tmp_path, value, fragments):
+    env_id = "CartPole-v1" if "slippery" in value else "sb3_cv_rl/Driving-v0"
+    check_usage_error(capsys, tmp_path, TRAIN + ["--env", env_id, "--output", str(tmp_path / "out"),
+                                                 "--hyperparams", f"train_env_kwargs={value}"], *fragments)

@@ -208,3 +208,36 @@ def test_a_resumed_run_reads_its_demonstrations_from_its_config():
     config = yaml.safe_load(yaml.safe_dump(run_config(plan)))
     assert recorded_preset(config).demonstrations == plan.preset.demonstrations
     assert plan.preset.demonstrations is not None and plan.preset.demonstrations.margin == 0.3
+
+
+def test_train_env_kwargs_reach_the_training_envs_only(tmp_path, monkeypatch):
+    from sb3_cv_rl.training import trainer
+
+    made: dict[str, list] = {"training": [], "evaluation": []}
+    real_make_env, real_make_vec_env = trainer.make_env, trainer.make_vec_env
+
+    def make_vec_env(*args, **kwargs):
+        venv = real_make_vec_env(*args, **kwargs)
+        made["training"] += [env.unwrapped.config.number_of_vehicles for env in venv.envs]
+        return venv
+
+    def make_env(*args, **kwargs):
+        env = real_make_env(*args, **kwargs)
+        made["evaluation"].append((env.unwrapped.config.number_of_vehicles, env.unwrapped.config.number_of_walkers))
+        return env
+
+    monkeypatch.setattr(trainer, "make_vec_env", make_vec_env)
+    monkeypatch.setattr(trainer, "make_env", make_env)
+    hyperparams = {"train_env_kwargs": {"number_of_vehicles": 20}, "auxiliary": None, "learning_starts": 100,
+                   "buffer_size": 1000, "eval_every": 10_000, "eval_every_episodes": 1, "choice_episodes": 0}
+    summary = train(TrainSettings(env_id="sb3_cv_rl/Driving-v0", timesteps=200, eval_episodes=1, n_envs=2,
+                                  output=str(tmp_path), env_kwargs={"number_of_walkers": 2}, progress=False,
+                                  threads=1, hyperparams=hyperparams))
+    assert made["training"] == [20, 20]
+    # the best-model keeper's env and the final evaluation's (the last two made): the default
+    # traffic, with the run's own env_kwargs
+    assert made["evaluation"][-2:] == [(10, 2), (10, 2)]
+    config = yaml.safe_load((Path(summary["run_dir"]) / "config.yaml").read_text())
+    assert config["train_env_kwargs"] == {"number_of_vehicles": 20}
+    assert config["env_kwargs"] == {"number_of_walkers": 2}
+    assert trainer.recorded_preset(config).train_env_kwargs == {"number_of_vehicles": 20}  # --resume keeps them

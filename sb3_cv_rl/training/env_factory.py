@@ -63,13 +63,14 @@ def accepted_env_kwargs(spec: gym.envs.registration.EnvSpec) -> list[str] | None
     return [name for name in parameters if name not in ("self", "render_mode")]
 
 
-def check_env_kwargs(env_id: str, env_kwargs: dict[str, Any]) -> None:
-    """Reject keys the env's constructor does not take, listing the ones it does."""
+def check_env_kwargs(env_id: str, env_kwargs: dict[str, Any], what: str = "--env-kwargs key") -> None:
+    """Reject keys the env's constructor does not take, listing the ones it does (``what``:
+    where the keys came from, for the message)."""
     spec = resolve_env_id(env_id)
     valid = accepted_env_kwargs(spec)
     if valid is None:
         return  # the env validates its own configuration (ValueError on an unknown key)
-    reject_unknown_keys(env_kwargs, valid, "--env-kwargs key", f" for {env_id}", error=UsageError)
+    reject_unknown_keys(env_kwargs, valid, what, f" for {env_id}", error=UsageError)
 
 
 def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None, render_mode: str | None = None) -> gym.Env:

@@ -15,7 +15,8 @@ from sb3_cv_rl.training.demonstrations import Demonstrations, parse_demonstratio
 
 #: Keys of a preset that configure the run rather than the learner's constructor.
 RUN_KEYS = ("n_timesteps", "eval_episodes", "policy", "reward_scale", "double_q", "eval_every",
-            "eval_every_episodes", "choice_episodes", "checkpoint_every", "demonstrations", "auxiliary")
+            "eval_every_episodes", "choice_episodes", "checkpoint_every", "demonstrations", "auxiliary",
+            "train_env_kwargs")
 
 #: The key of a preset entry that holds env constructor arguments (e.g. the driving world's
 #: sensor ranges); ``--env-kwargs`` overrides them key by key. Not a ``--hyperparams`` key.
@@ -41,6 +42,9 @@ class Preset:
     demonstrations: Demonstrations | None = None
     choice_episodes: int = 0
     auxiliary: Auxiliary | None = None
+    #: env arguments for the training envs only, over ``env_kwargs`` (e.g. denser traffic to
+    #: learn from); the evaluations play ``env_kwargs``
+    train_env_kwargs: dict[str, Any] = field(default_factory=dict)
 
 
 def preset_table(algo: str) -> dict[str, dict[str, Any]]:
@@ -103,6 +107,7 @@ def resolve_preset(
     env_kwargs = settings.pop(ENV_KWARGS_KEY, {})
     if not isinstance(env_kwargs, dict):
         raise UsageError(f"the {algo} preset of {env_id}: {ENV_KWARGS_KEY} must be a mapping, got {env_kwargs!r}")
+    train_env_kwargs = parse_train_env_kwargs(settings.pop("train_env_kwargs", None))
     n_timesteps = settings.pop("n_timesteps")
     eval_episodes = settings.pop("eval_episodes")
     policy = settings.pop("policy", None)
@@ -127,4 +132,15 @@ def resolve_preset(
     return Preset(algo, env_id, int(n_timesteps), int(eval_episodes), policy, float(reward_scale), double_q,
                   eval_every, max(1, eval_every_episodes), settings, checkpoint_every=checkpoint_every,
                   env_kwargs=env_kwargs, demonstrations=demonstrations, choice_episodes=choice_episodes,
-                  auxiliary=auxiliary)
+                  auxiliary=auxiliary, train_env_kwargs=train_env_kwargs)
+
+
+def parse_train_env_kwargs(value: Any) -> dict[str, Any]:
+    """A preset's ``train_env_kwargs`` (null: none) as a mapping; its keys are checked against
+    the env when the run is planned."""
+    if value is None:
+        return {}
+    if not isinstance(value, dict) or not all(isinstance(key, str) for key in value):
+        raise UsageError(f"train_env_kwargs must be a mapping of the env's arguments, e.g. "
+                         f"{{number_of_vehicles: 20}}, got {value!r}")
+    return dict(value)

@@ -39,11 +39,11 @@ from sb3_cv_rl.training.demonstrations import (
     collect_demonstrations,
     parse_demonstrations,
 )
-from sb3_cv_rl.training.env_factory import make_env, make_vec_env, resolve_env_id
+from sb3_cv_rl.training.env_factory import check_env_kwargs, make_env, make_vec_env, resolve_env_id
 from sb3_cv_rl.training.episode_log import EpisodeLog, RecordEpisodes
 from sb3_cv_rl.training.evaluation import evaluate, figures_text, grid_map
 from sb3_cv_rl.training.loading import load_model, load_weights, read_run_config
-from sb3_cv_rl.training.presets import Preset, resolve_preset
+from sb3_cv_rl.training.presets import Preset, parse_train_env_kwargs, resolve_preset
 
 #: OS errors that mean "the run folder cannot be written" (a full disk, a read-only place).
 WRITE_ERRORS = {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM}
@@ -203,6 +203,12 @@ class RunPlan:
     tabular_map: Any
     threads: int = 1
 
+    @property
+    def train_env_kwargs(self) -> dict[str, Any]:
+        """The training envs' arguments: the run's env arguments with the preset's
+        ``train_env_kwargs`` over them (the evaluations play the run's own)."""
+        return {**self.settings.env_kwargs, **self.preset.train_env_kwargs}
+
 
 def torch_threads(requested: int | None, policy: str | None) -> int:
     """Torch's intra-op threads for a run: as requested, else 1 for MLPs on vectors (their
@@ -243,7 +249,25 @@ def recorded_preset(config: dict[str, Any]) -> Preset:
                   dict(config.get("hyperparams") or {}), checkpoint_every=int(config.get("checkpoint_every", 0)),
                   demonstrations=parse_demonstrations(config.get("demonstrations")),
                   choice_episodes=int(config.get("choice_episodes", 0)),
-                  auxiliary=parse_auxiliary(config.get("auxiliary")))
+                  auxiliary=parse_auxiliary(config.get("auxiliary")),
+                  train_env_kwargs=parse_train_env_kwargs(config.get("train_env_kwargs")))
+
+
+def check_train_env(settings: TrainSettings, train_env_kwargs: dict[str, Any], env: Any) -> None:
+    """A preset's ``train_env_kwargs`` must make an env (its arguments are the env's) with the
+    spaces of ``env``, the one the evaluations play: the model learns on one and acts on both."""
+    check_env_kwargs(settings.env_id, train_env_kwargs, "train_env_kwargs key")
+    try:
+        train_env = make_env(settings.env_id, {**settings.env_kwargs, **train_env_kwargs})
+    except UsageError as error:
+        raise UsageError(f"train_env_kwargs {train_env_kwargs}: {error}") from None
+    try:
+        if (train_env.observation_space != env.observation_space
+                or train_env.action_space != env.action_space):
+            raise UsageError(f"train_env_kwargs {train_env_kwargs} change {settings.env_id}'s observation or action "
+                             "space; the evaluations play the env without them, so give them as --env-kwargs instead")
+    finally:
+        train_env.close()
 
 
 def plan_run(settings: TrainSettings, recorded: dict[str, Any] | None = None) -> RunPlan:
@@ -267,6 +291,8 @@ def plan_run(settings: TrainSettings, recorded: dict[str, Any] | None = None) ->
             settings = replace(settings, env_kwargs={**preset.env_kwargs, **settings.env_kwargs})
             probe.close()
             probe = make_env(settings.env_id, settings.env_kwargs)
+        if preset.train_env_kwargs:
+            check_train_env(settings, preset.train_env_kwargs, probe)
         if algo == "dqn":
             algorithms.check_dqn_values(preset.learner_kwargs)
             demonstrations = preset.demonstrations
@@ -308,6 +334,7 @@ def run_config(plan: RunPlan) -> dict[str, Any]:
         "checkpoint_every": plan.checkpoint_every,
         "demonstrations": asdict(preset.demonstrations) if preset.demonstrations is not None else None,
         "auxiliary": preset.auxiliary.recorded() if preset.auxiliary is not None else None,
+        "train_env_kwargs": preset.train_env_kwargs or None,
         "torch_threads": plan.threads,
         "hyperparams": preset.learner_kwargs,
         "hyperparams_overrides": settings.hyperparams,
@@ -325,7 +352,7 @@ def teach(plan: RunPlan, model: Any, pretrain: bool) -> dict[str, Any]:
     assert demonstrations is not None
     start = time.perf_counter()
     log = EpisodeLog()  # the teacher's episodes, as a training run logs its own
-    demo_env = make_vec_env(settings.env_id, settings.env_kwargs, 1, settings.seed + DEMO_SEED_OFFSET, log,
+    demo_env = make_vec_env(settings.env_id, plan.train_env_kwargs, 1, settings.seed + DEMO_SEED_OFFSET, log,
                             reward_scale=plan.preset.reward_scale)
     try:
         collect_demonstrations(model, demo_env, demonstrations)
@@ -463,10 +490,10 @@ def train(settings: TrainSettings, resume_dir: str | Path | None = None) -> dict
     # 2. Build the learner (from the checkpoint when resuming), then open the run folder.
     log = EpisodeLog()
     if plan.algo == "qlearning":
-        train_env = RecordEpisodes(make_env(settings.env_id, settings.env_kwargs), log)
+        train_env = RecordEpisodes(make_env(settings.env_id, plan.train_env_kwargs), log)
     else:
         auxiliary = plan.preset.auxiliary
-        train_env = make_vec_env(settings.env_id, settings.env_kwargs, settings.n_envs, settings.seed, log,
+        train_env = make_vec_env(settings.env_id, plan.train_env_kwargs, settings.n_envs, settings.seed, log,
                                  reward_scale=plan.preset.reward_scale,
                                  wrapper=auxiliary.wrap if auxiliary is not None else None)
     model = algorithms.build_learner(plan.algo, train_env, plan.preset.learner_kwargs, settings.seed,

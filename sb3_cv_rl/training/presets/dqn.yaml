@@ -21,6 +21,9 @@
 #                  and DQN's features also learn to predict it (AuxiliaryDQN, Double-DQN
 #                  targets): a mapping of label, weight (sb3_cv_rl/training/auxiliary.py);
 #                  null: none
+#   train_env_kwargs env arguments for the training envs only, over the run's env_kwargs
+#                  (e.g. {number_of_vehicles: 20}: more traffic to learn from); the
+#                  evaluations play the env without them. They must not change the spaces.
 # Classes are named as strings: policy_kwargs.features_extractor_class (MultiSensorExtractor,
 # CombinedExtractor, ...) and replay_buffer_class (Dict observations default to
 # LeanDictReplayBuffer, which stores each observation once).
@@ -37,6 +40,7 @@ default:
   checkpoint_every: 25000
   demonstrations: null
   auxiliary: null
+  train_env_kwargs: null
   learning_rate: 0.0001
   buffer_size: 100000
   learning_starts: 1000
