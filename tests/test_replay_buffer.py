@@ -191,7 +191,8 @@ def test_n_steps_for_box_observations_is_sb3s_and_bad_values_are_clear():
     assert replay_memory(kwargs, box, spaces.Discrete(6))[1] == "NStepReplayBuffer with 3-step returns"
     with pytest.raises(UsageError, match=r"n_steps=3 with optimize_memory_usage: .* add optimize_memory_usage=false"):
         dqn_kwargs({"n_steps": 3, "optimize_memory_usage": True}, box)
-    with pytest.raises(UsageError, match=r"n_steps=3 needs SB3's own buffer or LeanDictReplayBuffer; DictReplayBuffer"):
+    with pytest.raises(UsageError,
+                       match=r"n_steps=3 needs SB3's own buffer, LeanReplayBuffer or LeanDictReplayBuffer; DictReplay"):
         dqn_kwargs({"n_steps": 3, "replay_buffer_class": "DictReplayBuffer"}, SPACE)
     with pytest.raises(UsageError, match=r"n_steps must be a whole number >= 1, got 0"):
         dqn_kwargs({"n_steps": 0}, box)
@@ -220,3 +221,69 @@ def test_dqn_trains_with_it():
 def test_refuses_a_non_dict_space():
     with pytest.raises(ValueError, match="needs a spaces.Dict"):
         LeanDictReplayBuffer(10, spaces.Box(0, 1, (3,)), spaces.Discrete(2))
+
+
+class BoxOnly:
+    """Feeds one key of the Counting env to a Box buffer."""
+
+    def __init__(self, buffer, key: str) -> None:
+        self.buffer, self.key = buffer, key
+
+    def add(self, obs, next_obs, *rest) -> None:
+        self.buffer.add(obs[self.key], next_obs[self.key], *rest)
+
+
+@pytest.mark.parametrize("n_envs, size, steps", [(1, 400, 300), (4, 1600, 300), (1, 50, 173), (4, 200, 173)])
+def test_the_box_buffer_samples_what_sb3s_n_step_buffer_samples_in_half_its_memory(n_envs, size, steps):
+    from stable_baselines3.common.type_aliases import ReplayBufferSamples
+
+    from sb3_cv_rl.policies import LeanReplayBuffer
+
+    gamma, image = 0.9, SPACE["image"]
+    reference = NStepReplayBuffer(size, image, spaces.Discrete(3), device="cpu", n_envs=n_envs, n_steps=3, gamma=gamma)
+    lean = LeanReplayBuffer(size, image, spaces.Discrete(3), device="cpu", n_envs=n_envs, n_steps=3, gamma=gamma)
+    fill([BoxOnly(lean, "image"), BoxOnly(reference, "image")], n_envs, steps)
+    valid = [i for i in range(lean.buffer_size) if i != lean.pos] if lean.full else list(range(lean.pos))
+    inds = np.array(valid * 4 * n_envs)
+    np.random.seed(0)
+    got = lean._get_samples(inds)
+    np.random.seed(0)
+    expected = reference._get_samples(inds)
+    assert isinstance(got, ReplayBufferSamples) and got.observations.shape == (len(inds), *image.shape)
+    for name in ("observations", "next_observations", "actions", "dones"):
+        np.testing.assert_array_equal(getattr(got, name).numpy(), getattr(expected, name).numpy(), err_msg=name)
+    np.testing.assert_allclose(got.rewards.numpy(), expected.rewards.numpy(), rtol=1e-6)
+    np.testing.assert_allclose(got.discounts.numpy(), expected.discounts.numpy(), rtol=1e-6)
+    stored = reference.observations.nbytes + reference.next_observations.nbytes
+    assert lean.observations[LeanReplayBuffer.KEY].nbytes == stored // 2
+
+
+def test_dqn_trains_on_images_with_the_box_buffer_and_refuses_the_wrong_space():
+    from stable_baselines3.common.vec_env import VecTransposeImage
+
+    from sb3_cv_rl.errors import UsageError
+    from sb3_cv_rl.policies import LeanReplayBuffer
+    from sb3_cv_rl.training.algorithms import dqn_kwargs, replay_memory
+
+    class ImageOnly(gym.ObservationWrapper):
+        observation_space = SPACE["image"]
+
+        def observation(self, observation):
+            return observation["image"]
+
+    box = spaces.Box(0, 255, (3, 36, 36), np.uint8)
+    kwargs = dqn_kwargs({"n_steps": 3, "gamma": 0.9, "learning_starts": 20, "buffer_size": 100, "batch_size": 8,
+                         "replay_buffer_class": "LeanReplayBuffer"}, box)
+    assert kwargs["replay_buffer_kwargs"] == {"n_steps": 3, "gamma": 0.9}
+    assert replay_memory(kwargs, box, spaces.Discrete(3)) == (100 * (3 * 36 * 36 + 8 + 12),
+                                                              "LeanReplayBuffer with 3-step returns")
+    env = VecTransposeImage(DummyVecEnv([lambda: ImageOnly(Counting())]))
+    model = DQN("CnnPolicy", env, seed=0, policy_kwargs={"normalize_images": True}, **kwargs)
+    model.learn(150)
+    assert isinstance(model.replay_buffer, LeanReplayBuffer) and model.replay_buffer.full
+    with pytest.raises(UsageError, match="LeanReplayBuffer cannot store a Dict observation space; use LeanDict"):
+        dqn_kwargs({"replay_buffer_class": "LeanReplayBuffer"}, SPACE)
+    with pytest.raises(UsageError, match="LeanDictReplayBuffer cannot store a Box observation space; use LeanReplay"):
+        dqn_kwargs({"replay_buffer_class": "LeanDictReplayBuffer"}, box)
+    with pytest.raises(ValueError, match="needs a spaces.Box"):
+        LeanReplayBuffer(10, SPACE, spaces.Discrete(2))

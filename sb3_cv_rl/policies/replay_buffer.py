@@ -1,4 +1,5 @@
-"""``LeanDictReplayBuffer``: SB3's ``DictReplayBuffer`` with each observation stored once.
+"""``LeanDictReplayBuffer``: SB3's ``DictReplayBuffer`` with each observation stored once;
+``LeanReplayBuffer``: the same for a Box observation (Atari's frame stacks), with n-step returns.
 
 SB3's ``DictReplayBuffer`` keeps ``observations`` and ``next_observations``, so a Dict of
 images takes twice its size (it cannot use ``optimize_memory_usage``). Here the next
@@ -27,7 +28,7 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
-from stable_baselines3.common.type_aliases import DictReplayBufferSamples
+from stable_baselines3.common.type_aliases import DictReplayBufferSamples, ReplayBufferSamples
 from stable_baselines3.common.vec_env import VecNormalize
 
 
@@ -223,3 +224,48 @@ class LeanDictReplayBuffer(ReplayBuffer):
         rewards = (self._normalize_reward(self.rewards[slots, envs], env) * weights).sum(axis=1, keepdims=True)
         discounts = (self.gamma ** length.astype(np.float32)).reshape(-1, 1) if self.n_steps > 1 else None
         return slots[np.arange(len(batch_inds)), length - 1], rewards, discounts
+
+
+class LeanReplayBuffer(LeanDictReplayBuffer):
+    """:class:`LeanDictReplayBuffer` for a Box observation space: each observation stored once,
+    final observations kept aside, n-step returns (``n_steps``), labels (``label_key``).
+
+    SB3's ``NStepReplayBuffer`` cannot use ``optimize_memory_usage`` and keeps every next
+    observation apart: for Pong's (4, 80, 80) uint8 frame stacks, 51.2 KB a transition where
+    this buffer takes 25.6 KB, with the same samples (the slot at ``pos`` of a full buffer
+    aside)::
+
+        DQN("CnnPolicy", env, replay_buffer_class=LeanReplayBuffer, replay_buffer_kwargs={"n_steps": 3})
+
+    It samples SB3's ``ReplayBufferSamples`` (or :class:`LabelledSamples` with
+    ``label_key``), whose observations are tensors.
+    """
+
+    #: the one key under which the Box observations are stored
+    KEY = "observation"
+
+    def __init__(self, buffer_size: int, observation_space: spaces.Box, action_space: spaces.Space,
+                 device: th.device | str = "auto", n_envs: int = 1, optimize_memory_usage: bool = False,
+                 handle_timeout_termination: bool = True, n_steps: int = 1, gamma: float = 0.99,
+                 label_key: str | None = None) -> None:
+        if not isinstance(observation_space, spaces.Box):
+            raise ValueError(f"LeanReplayBuffer needs a spaces.Box observation space, got {observation_space}; "
+                             "use LeanDictReplayBuffer for a spaces.Dict")
+        super().__init__(buffer_size, spaces.Dict({self.KEY: observation_space}), action_space, device, n_envs,
+                         optimize_memory_usage, handle_timeout_termination, n_steps, gamma, label_key)
+
+    def add(self, obs: np.ndarray, next_obs: np.ndarray, action: np.ndarray,  # type: ignore[override]
+            reward: np.ndarray, done: np.ndarray, infos: list[dict[str, Any]]) -> None:
+        super().add({self.KEY: obs}, {self.KEY: next_obs}, action, reward, done, infos)
+
+    def _normalize_obs(self, obs: Any, env: VecNormalize | None = None) -> Any:  # type: ignore[override]
+        return obs if env is None else {self.KEY: env.normalize_obs(obs[self.KEY])}
+
+    def _get_samples(self, batch_inds: np.ndarray,  # type: ignore[override]
+                     env: VecNormalize | None = None) -> ReplayBufferSamples:
+        samples = super()._get_samples(batch_inds, env)
+        fields = {**samples._asdict(), "observations": samples.observations[self.KEY],
+                  "next_observations": samples.next_observations[self.KEY]}
+        if isinstance(samples, LabelledSamples):
+            return LabelledSamples(**fields)
+        return ReplayBufferSamples(**fields)

@@ -85,11 +85,11 @@ def named_classes() -> dict[str, type]:
     from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
     from stable_baselines3.common.torch_layers import CombinedExtractor, FlattenExtractor, NatureCNN
 
-    from sb3_cv_rl.policies import ImageExtractor, LeanDictReplayBuffer, MultiSensorExtractor
+    from sb3_cv_rl.policies import ImageExtractor, LeanDictReplayBuffer, LeanReplayBuffer, MultiSensorExtractor
 
     return {cls.__name__: cls for cls in (MultiSensorExtractor, ImageExtractor, CombinedExtractor, NatureCNN,
                                            FlattenExtractor,
-                                           LeanDictReplayBuffer, DictReplayBuffer, ReplayBuffer)}
+                                           LeanDictReplayBuffer, LeanReplayBuffer, DictReplayBuffer, ReplayBuffer)}
 
 
 def _resolve_class(value: Any, key: str) -> Any:
@@ -112,6 +112,7 @@ def dqn_kwargs(learner_kwargs: dict[str, Any], observation_space: gym.spaces.Spa
         kwargs.setdefault("replay_buffer_class", "LeanDictReplayBuffer")
     if "replay_buffer_class" in kwargs:
         kwargs["replay_buffer_class"] = _resolve_class(kwargs["replay_buffer_class"], "replay_buffer_class")
+        _check_lean_buffer(kwargs["replay_buffer_class"], observation_space)
     _route_n_steps(kwargs)
     if isinstance(kwargs.get("policy_kwargs"), dict) and "features_extractor_class" in kwargs["policy_kwargs"]:
         policy_kwargs = dict(kwargs["policy_kwargs"])
@@ -121,10 +122,23 @@ def dqn_kwargs(learner_kwargs: dict[str, Any], observation_space: gym.spaces.Spa
     return kwargs
 
 
+def _check_lean_buffer(buffer_class: Any, observation_space: gym.spaces.Space) -> None:
+    """The lean buffers store one kind of space each: Dicts (LeanDictReplayBuffer) or Boxes
+    (LeanReplayBuffer)."""
+    from sb3_cv_rl.policies import LeanDictReplayBuffer, LeanReplayBuffer
+
+    if not (isinstance(buffer_class, type) and issubclass(buffer_class, LeanDictReplayBuffer)):
+        return
+    wanted = LeanDictReplayBuffer if isinstance(observation_space, gym.spaces.Dict) else LeanReplayBuffer
+    if buffer_class is not wanted:
+        raise UsageError(f"replay_buffer_class={buffer_class.__name__} cannot store a "
+                         f"{type(observation_space).__name__} observation space; use {wanted.__name__}")
+
+
 def _route_n_steps(kwargs: dict[str, Any]) -> None:
     """``n_steps`` (n-step returns) where the buffer takes it: SB3 builds its own
     ``NStepReplayBuffer`` for Box observations (which keeps next observations apart), the lean
-    Dict buffer takes ``n_steps`` and ``gamma`` itself."""
+    buffers take ``n_steps`` and ``gamma`` themselves."""
     from sb3_cv_rl.policies import LeanDictReplayBuffer
 
     n_steps = kwargs.get("n_steps", 1)
@@ -138,11 +152,12 @@ def _route_n_steps(kwargs: dict[str, Any]) -> None:
         kwargs["replay_buffer_kwargs"] = {**dict(kwargs.get("replay_buffer_kwargs") or {}), "n_steps": n_steps,
                                           "gamma": kwargs.get("gamma", 0.99)}
     elif buffer_class is not None:
-        raise UsageError(f"n_steps={n_steps} needs SB3's own buffer or LeanDictReplayBuffer; "
+        raise UsageError(f"n_steps={n_steps} needs SB3's own buffer, LeanReplayBuffer or LeanDictReplayBuffer; "
                          f"{buffer_class.__name__} computes one-step returns")
     elif kwargs.get("optimize_memory_usage"):
         raise UsageError(f"n_steps={n_steps} with optimize_memory_usage: SB3's NStepReplayBuffer keeps "
-                         "next observations apart; add optimize_memory_usage=false")
+                         "next observations apart; add optimize_memory_usage=false, or "
+                         "replay_buffer_class=LeanReplayBuffer to store each observation once")
 
 
 def check_dqn_values(kwargs: dict[str, Any]) -> None:
