@@ -10,8 +10,10 @@ Four tables, each figure the median of ``--repeats`` runs taken round-robin:
    stepped alone, without the SB3 adapter (the native path's ceiling); and
    ``make_atari_vec_env(preprocessing="book")`` (the book's wrappers in a ``DummyVecEnv``);
 3. DQN training steps/s (acting, storing and one gradient step every 4 env steps) of our
-   preset (80×80 book frames, Double-DQN targets, 3-step returns, 100,000 transitions), the same
-   with 1-step targets and each frame stored once (``optimize_memory_usage``), the preset with
+   preset (80×80 book frames, Double-DQN targets, 3-step returns, 100,000 transitions in
+   ``LeanReplayBuffer``), the preset with SB3's ``NStepReplayBuffer`` (the same samples, every
+   next frame stack stored apart), the same with 1-step targets and each frame stored once
+   (SB3's ``optimize_memory_usage``), the preset with
    ``ImageExtractor``'s small CNN in place of NatureCNN, and rl-zoo3's Atari DQN settings
    (84×84 AtariWrapper frames, ``VecFrameStack(4)``, plain DQN). All start learning after
    1,000 steps here, so that the timing covers learning;
@@ -130,7 +132,9 @@ SMALL_CNN = {"features_extractor_class": "ImageExtractor", "features_extractor_k
 
 
 def dqn_model(which: str, seed: int):
-    """A DQN learner with our preset ("ours"; "ours 1-step": 1-step targets, frames stored once;
+    """A DQN learner with our preset ("ours"; "ours nstep": SB3's NStepReplayBuffer, which keeps
+    every next frame stack apart, in place of LeanReplayBuffer; "ours 1-step": 1-step targets in
+    SB3's ReplayBuffer, frames stored once;
     "ours plain": plain DQN targets; "ours small": the small CNN of ``ImageExtractor`` in place
     of NatureCNN) or rl-zoo3's Atari settings ("zoo"), learning after 1,000 steps."""
     from stable_baselines3 import DQN
@@ -142,7 +146,8 @@ def dqn_model(which: str, seed: int):
     if which.startswith("ours"):
         env = gym.make("sb3_cv_rl/Pong-v0")
         preset = resolve_preset("dqn", "sb3_cv_rl/Pong-v0", {}, algorithms.learner_keys("dqn"))
-        overrides = {"ours 1-step": {"n_steps": 1, "optimize_memory_usage": True},
+        overrides = {"ours 1-step": {"n_steps": 1, "optimize_memory_usage": True, "replay_buffer_class": None},
+                     "ours nstep": {"replay_buffer_class": None},
                      "ours plain": {"double_q": False},
                      "ours small": {"policy_kwargs": {**preset.learner_kwargs.get("policy_kwargs", {}),
                                                       **SMALL_CNN}}}.get(which, {})
@@ -221,11 +226,14 @@ table("2. make_atari_vec_env as an SB3 VecEnv, steps/s over all envs",
         f"{vec[f'ale {n}']:,.0f} ({vec[f'ale {n}'] / vec[f'sb3 {n}']:.2f}x)", f"{vec[f'book {n}']:,.0f}")
        for n in args.envs])
 
-training = medians({which: dqn_training(which) for which in ("ours", "ours 1-step", "ours small", "zoo")})
+training = medians({which: dqn_training(which) for which in ("ours", "ours nstep", "ours 1-step", "ours small",
+                                                              "zoo")})
 table("3. DQN learning, env steps/s (one gradient step of batch 32 every 4 steps)",
       ("settings", "steps/s", "ratio to rl-zoo3"),
       [("our Pong-v0 preset (80x80, Double DQN, 3-step)", f"{training['ours']:.1f}",
         f"{training['ours'] / training['zoo']:.2f}x"),
+       ("the preset with SB3's NStepReplayBuffer (next frames stored apart)", f"{training['ours nstep']:.1f}",
+        f"{training['ours nstep'] / training['zoo']:.2f}x"),
        ("the same with 1-step targets, frames stored once", f"{training['ours 1-step']:.1f}",
         f"{training['ours 1-step'] / training['zoo']:.2f}x"),
        ("the preset with ImageExtractor's small CNN", f"{training['ours small']:.1f}",

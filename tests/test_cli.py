@@ -218,8 +218,8 @@ def test_train_pong_then_evaluate_and_record(run_cli, tmp_path):
                      "--eval-episodes", "1", "--hyperparams", "learning_starts=100", "buffer_size=1000",
                      "eval_every=0", script="train.py")
     assert result.returncode == 0, result.stderr
-    # the preset's 3-step returns: uint8 frames stored as obs and next_obs, 1,000 x 2 x 4 x 80 x 80 bytes
-    assert "replay buffer: NStepReplayBuffer with 3-step returns, 1,000 transitions, 0.05 GB" in result.stderr
+    # the preset's 3-step returns in the lean buffer: each uint8 frame stack once, 1,000 x 4 x 80 x 80 bytes
+    assert "replay buffer: LeanReplayBuffer with 3-step returns, 1,000 transitions, 0.03 GB" in result.stderr
     run_dir = only_run_dir(tmp_path / "out")
     config = yaml.safe_load((run_dir / "config.yaml").read_text())
     assert config["policy"] == "CnnPolicy" and config["hyperparams"]["target_update_interval"] == 1000

@@ -156,9 +156,10 @@ sb3_cv_rl/DrivingBook-v0:
 # epsilon falling linearly to 0.01) with a sample budget cut for a CPU: learning starts at
 # 10,000 steps instead of 100,000, epsilon reaches 0.01 after 100,000 of 1,000,000 steps, and
 # 3-step returns (SB3's NStepReplayBuffer): 0.93x the steps/s of 1-step targets, and +18 over 20
-# games at 1,000,000 steps where 1-step targets reached +16.6 (docs/training.md#pong). The n-step
-# buffer cannot store each frame once (optimize_memory_usage), so its 100,000 transitions take
-# 51.2 KB each, 5.12 GB. A Pong game ends at 21 points long before ALE's 108,000-frame limit,
+# games at 1,000,000 steps where 1-step targets reached +16.6 (docs/training.md#pong).
+# LeanReplayBuffer stores each frame stack once, with the n-step returns: 25.6 KB a transition,
+# 2.56 GB for 100,000, where SB3's NStepReplayBuffer (the same samples) keeps every next stack
+# apart, 5.12 GB. A Pong game ends at 21 points long before ALE's 108,000-frame limit,
 # so time-limit ends need no bootstrapping (handle_timeout_termination: false).
 sb3_cv_rl/Pong-v0:
   n_timesteps: 1000000
@@ -179,7 +180,7 @@ sb3_cv_rl/Pong-v0:
   exploration_fraction: 0.1
   exploration_final_eps: 0.01
   n_steps: 3
-  optimize_memory_usage: false
+  replay_buffer_class: LeanReplayBuffer
   replay_buffer_kwargs:
     handle_timeout_termination: false
   # torch's fused Adam: one kernel for all parameters instead of a few per tensor, a shorter
