@@ -9,10 +9,10 @@ from sb3_cv_rl.policies.double_dqn import DoubleDQN
 from sb3_cv_rl.policies.dqfd import DQfD
 from sb3_cv_rl.policies.extractor import ImageExtractor, MultiSensorExtractor
 from sb3_cv_rl.policies.replay_buffer import (
-                                              LabelledSamples,
-                                              LeanDictReplayBuffer,
-                                              LeanReplayBuffer,
-                                              replay_memory_bytes,
+    LabelledSamples,
+    LeanDictReplayBuffer,
+    LeanReplayBuffer,
+    replay_memory_bytes,
 )
 
 __all__ = [

@@ -155,7 +155,7 @@ sb3_cv_rl/DrivingBook-v0:
 # (train every 4, Huber loss, target network every 1,000 steps: the book's "fixed targets",
 # epsilon falling linearly to 0.01) with a sample budget cut for a CPU: learning starts at
 # 10,000 steps instead of 100,000, epsilon reaches 0.01 after 100,000 of 1,000,000 steps, and
-# 3-step returns (SB3's NStepReplayBuffer): 0.93x the steps/s of 1-step targets, and +18 over 20
+# 3-step returns: 0.93x the steps/s of 1-step targets (2026-12-17), and +18 over 20
 # games at 1,000,000 steps where 1-step targets reached +16.6 (docs/training.md#pong).
 # LeanReplayBuffer stores each frame stack once, with the n-step returns: 25.6 KB a transition,
 # 2.56 GB for 100,000, where SB3's NStepReplayBuffer (the same samples) keeps every next stack
