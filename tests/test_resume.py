@@ -149,12 +149,12 @@ def test_resume_refuses_what_it_cannot_continue(tmp_path, case):
     assert len(lines) == 1 and expected in lines[0]
 
 
-@pytest.mark.parametrize("kind", ["box", "box-lean", "dict", "lean-dict"])
+@pytest.mark.parametrize("kind", ["box", "box-lean", "box-lean-n-step", "dict", "lean-dict"])
 def test_replay_buffers_round_trip_through_a_checkpoint(tmp_path, kind):
     from gymnasium import spaces
     from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
 
-    from sb3_cv_rl.policies import LeanDictReplayBuffer
+    from sb3_cv_rl.policies import LeanDictReplayBuffer, LeanReplayBuffer
     from sb3_cv_rl.training.checkpoints import load_replay_buffer, save_replay_buffer
 
     image = spaces.Box(0, 255, (3, 8, 8), np.uint8)
@@ -164,6 +164,7 @@ def test_replay_buffers_round_trip_through_a_checkpoint(tmp_path, kind):
         "box": lambda: ReplayBuffer(50, image, spaces.Discrete(3), n_envs=2),
         "box-lean": lambda: ReplayBuffer(50, image, spaces.Discrete(3), n_envs=2, optimize_memory_usage=True,
                                          handle_timeout_termination=False),
+        "box-lean-n-step": lambda: LeanReplayBuffer(50, image, spaces.Discrete(3), n_envs=2, n_steps=3),
         "dict": lambda: DictReplayBuffer(50, dict_space, spaces.Discrete(3), n_envs=2),
         "lean-dict": lambda: LeanDictReplayBuffer(50, dict_space, spaces.Discrete(3), n_envs=2),
     }[kind]
