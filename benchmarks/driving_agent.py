@@ -68,6 +68,8 @@ evaluation seeds for
               teacher-visible-cautious trained among 20 traffic cars instead of 10
               (train_env_kwargs: twice the steps before a contested intersection); evaluated
               on the default 10 as every agent
+  teacher-visible-x2, teacher-visible-cautious-x2  teacher-visible and teacher-visible-cautious
+              with a gradient step every 2 env steps instead of 4
 
 Every DQN agent is train.py's preset for the env with only the named change (the agents from
 state to aux-0.01 without the preset's teacher labels: multi is the preset before them), trained through
@@ -163,6 +165,11 @@ AGENTS["teacher-visible-cautious-drives"] = ({}, {"auxiliary": {"label": "rules-
 DENSE_TRAFFIC = {"train_env_kwargs": {"number_of_vehicles": 20}}
 AGENTS["teacher-visible-traffic-20"] = ({}, {**AGENTS["teacher-visible"][1], **DENSE_TRAFFIC})
 AGENTS["teacher-visible-cautious-traffic-20"] = ({}, {**AGENTS["teacher-visible-cautious"][1], **DENSE_TRAFFIC})
+#: teacher-visible and teacher-visible-cautious with a gradient step every 2 env steps instead of 4:
+#: twice the updates on the same drives.
+TWICE_THE_UPDATES = {"train_freq": 2}
+AGENTS["teacher-visible-x2"] = ({}, {**AGENTS["teacher-visible"][1], **TWICE_THE_UPDATES})
+AGENTS["teacher-visible-cautious-x2"] = ({}, {**AGENTS["teacher-visible-cautious"][1], **TWICE_THE_UPDATES})
 DRIVERS = ["random", *TEACHERS, "cruise"]  # no training: random actions, the teachers, the lane keeper
 NAMES = [*DRIVERS, *AGENTS]
 
