@@ -14,7 +14,9 @@ Four tables, each figure the median of ``--repeats`` runs taken round-robin:
    ``LeanReplayBuffer``), the preset with SB3's ``NStepReplayBuffer`` (the same samples, every
    next frame stack stored apart), the same with 1-step targets and each frame stored once
    (SB3's ``optimize_memory_usage``), the preset with
-   ``ImageExtractor``'s small CNN in place of NatureCNN, and rl-zoo3's Atari DQN settings
+   ``ImageExtractor``'s small CNN in place of NatureCNN, the preset on 4 envs that act in one
+   batch (``--n-envs 4``, ``train_freq: 1``: still a gradient step every 4 env steps), the same
+   with plain DQN targets, and rl-zoo3's Atari DQN settings
    (84×84 AtariWrapper frames, ``VecFrameStack(4)``, plain DQN). All start learning after
    1,000 steps here, so that the timing covers learning;
 4. one gradient step alone, in milliseconds, for our preset, the same with plain DQN targets,
@@ -136,19 +138,25 @@ def dqn_model(which: str, seed: int):
     every next frame stack apart, in place of LeanReplayBuffer; "ours 1-step": 1-step targets in
     SB3's ReplayBuffer, frames stored once;
     "ours plain": plain DQN targets; "ours small": the small CNN of ``ImageExtractor`` in place
-    of NatureCNN) or rl-zoo3's Atari settings ("zoo"), learning after 1,000 steps."""
+    of NatureCNN; "ours 4 envs": 4 envs acting in one batch, a gradient step every vec step,
+    so still one every 4 env steps; "ours 4 envs plain": the same with plain DQN targets) or
+    rl-zoo3's Atari settings ("zoo"), learning after 1,000 steps."""
     from stable_baselines3 import DQN
 
     from sb3_cv_rl.policies import DoubleDQN
     from sb3_cv_rl.training import algorithms
+    from sb3_cv_rl.training.env_factory import make_vec_env
     from sb3_cv_rl.training.presets import resolve_preset
 
     if which.startswith("ours"):
-        env = gym.make("sb3_cv_rl/Pong-v0")
+        n_envs = 4 if "4 envs" in which else 1
+        env = make_vec_env("sb3_cv_rl/Pong-v0", {}, n_envs, seed)
         preset = resolve_preset("dqn", "sb3_cv_rl/Pong-v0", {}, algorithms.learner_keys("dqn"))
         overrides = {"ours 1-step": {"n_steps": 1, "optimize_memory_usage": True, "replay_buffer_class": None},
                      "ours nstep": {"replay_buffer_class": None},
                      "ours plain": {"double_q": False},
+                     "ours 4 envs": {"train_freq": 1},
+                     "ours 4 envs plain": {"train_freq": 1, "double_q": False},
                      "ours small": {"policy_kwargs": {**preset.learner_kwargs.get("policy_kwargs", {}),
                                                       **SMALL_CNN}}}.get(which, {})
         if overrides:
@@ -227,7 +235,7 @@ table("2. make_atari_vec_env as an SB3 VecEnv, steps/s over all envs",
        for n in args.envs])
 
 training = medians({which: dqn_training(which) for which in ("ours", "ours nstep", "ours 1-step", "ours small",
-                                                              "zoo")})
+                                                              "ours 4 envs", "ours 4 envs plain", "zoo")})
 table("3. DQN learning, env steps/s (one gradient step of batch 32 every 4 steps)",
       ("settings", "steps/s", "ratio to rl-zoo3"),
       [("our Pong-v0 preset (80x80, Double DQN, 3-step)", f"{training['ours']:.1f}",
@@ -238,6 +246,10 @@ table("3. DQN learning, env steps/s (one gradient step of batch 32 every 4 steps
         f"{training['ours 1-step'] / training['zoo']:.2f}x"),
        ("the preset with ImageExtractor's small CNN", f"{training['ours small']:.1f}",
         f"{training['ours small'] / training['zoo']:.2f}x"),
+       ("the preset on 4 envs acting in one batch (train_freq 1: a gradient step every 4 env steps)",
+        f"{training['ours 4 envs']:.1f}", f"{training['ours 4 envs'] / training['zoo']:.2f}x"),
+       ("the same with plain DQN targets", f"{training['ours 4 envs plain']:.1f}",
+        f"{training['ours 4 envs plain'] / training['zoo']:.2f}x"),
        ("rl-zoo3 Atari DQN (84x84 AtariWrapper)", f"{training['zoo']:.1f}", "1.00x")])
 
 steps = medians({which: gradient_step(which) for which in ("ours", "ours plain", "ours small", "zoo")})
