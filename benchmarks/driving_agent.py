@@ -70,6 +70,10 @@ evaluation seeds for
               on the default 10 as every agent
   teacher-visible-x2, teacher-visible-cautious-x2  teacher-visible and teacher-visible-cautious
               with a gradient step every 2 env steps instead of 4
+  teacher-visible-route, teacher-visible-cautious-route  teacher-visible and
+              teacher-visible-cautious with the route key beside the images and the state: the
+              map's distance to the route's next intersection, its turn and whether other lanes
+              cross it (what a navigation map knows), so that the images need show only the cars
 
 Every DQN agent is train.py's preset for the env with only the named change (the agents from
 state to aux-0.01 without the preset's teacher labels: multi is the preset before them), trained through
@@ -170,6 +174,11 @@ AGENTS["teacher-visible-cautious-traffic-20"] = ({}, {**AGENTS["teacher-visible-
 TWICE_THE_UPDATES = {"train_freq": 2}
 AGENTS["teacher-visible-x2"] = ({}, {**AGENTS["teacher-visible"][1], **TWICE_THE_UPDATES})
 AGENTS["teacher-visible-cautious-x2"] = ({}, {**AGENTS["teacher-visible-cautious"][1], **TWICE_THE_UPDATES})
+#: teacher-visible and teacher-visible-cautious with the map's next connector lane (the route key)
+#: beside the images and the state: how far ahead the intersection is, which way it turns.
+ROUTE_MAP = {"observations": ["camera", "lidar", "state", "route"]}
+AGENTS["teacher-visible-route"] = (ROUTE_MAP, AGENTS["teacher-visible"][1])
+AGENTS["teacher-visible-cautious-route"] = (ROUTE_MAP, AGENTS["teacher-visible-cautious"][1])
 DRIVERS = ["random", *TEACHERS, "cruise"]  # no training: random actions, the teachers, the lane keeper
 NAMES = [*DRIVERS, *AGENTS]
 

@@ -292,3 +292,35 @@ def test_human_mode_without_display_is_a_clear_error(monkeypatch):
 def test_bad_render_mode_is_rejected():
     with pytest.raises(ValueError, match="render_mode"):
         DrivingEnv(render_mode="ansi")
+
+
+def test_the_route_key_gives_the_distance_turn_and_crossing_of_the_next_connector():
+    """Driven by the rules driver over one route, ``route`` agrees at every step with the
+    simulator's own next connector (``next_intersection``, found another way): distance / 50 m,
+    0 on it, 1 past 50 m; its turn / pi; 1 where other connectors conflict with it."""
+    from sb3_cv_rl.envs.driving.rules_driver import RulesDriver, next_intersection
+
+    env = gym.make("sb3_cv_rl/Driving-v0", observations=("state", "route"))
+    world, driver = env.unwrapped, RulesDriver(env)
+    obs, _ = env.reset(seed=3)
+    kinds = set()
+    for _ in range(600):
+        action, _ = driver.predict(obs)
+        obs, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            break
+        distance, turn, crossing = obs["route"].tolist()
+        ahead = next_intersection(world)
+        if ahead is None:  # no connector within 3 lanes, where next_intersection looks
+            continue
+        if ahead.distance >= 50.0:
+            assert (distance, turn, crossing) == (1.0, 0.0, 0.0)
+            continue
+        lane = world._simulation.network.lanes[ahead.lane]
+        assert distance == pytest.approx(max(ahead.distance, 0.0) / 50.0, abs=1e-5)
+        assert turn == pytest.approx(lane.turn / np.pi, abs=1e-6)
+        assert crossing == float(bool(world._simulation.network.conflicts[ahead.lane]))
+        kinds.add((distance == 0.0, round(turn, 1), crossing))
+    # the route ran onto connectors and up to them, turning both ways, intersections and not
+    assert {on for on, _, _ in kinds} == {True, False}
+    assert {t for _, t, _ in kinds} >= {0.5, -0.5} and {c for _, _, c in kinds} == {0.0, 1.0}

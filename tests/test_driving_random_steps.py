@@ -15,7 +15,7 @@ SETTINGS = [
     dict(town="grid", observations=("camera", "lidar", "state")),
     dict(town="loop", discrete=False, observations=("birdeye", "lidar_scan", "state")),
     dict(town="grid", number_of_vehicles=25, number_of_walkers=6, observations=("camera", "lidar_scan")),
-    dict(town="random", number_of_walkers=4, observations=("lidar", "birdeye", "state")),
+    dict(town="random", number_of_walkers=4, observations=("lidar", "birdeye", "state", "route")),
     dict(town="grid", task_mode="fixed", discrete=False, observations=("lidar", "state")),
 ]
 
@@ -47,5 +47,5 @@ def test_random_steps_stay_inside_the_observation_space():
                 obs, info = env.reset()
                 assert env.observation_space.contains(obs)
         seed += 1
-    assert keys_seen == {"camera", "lidar", "birdeye", "lidar_scan", "state"}
+    assert keys_seen == {"camera", "lidar", "birdeye", "lidar_scan", "state", "route"}
     assert episodes > 20 and ends["collision"] > 0 and ends["out_of_lane"] > 0

@@ -63,8 +63,8 @@ DRIVING: dict[str, tuple[st.SearchStrategy, st.SearchStrategy]] = {
                       st.sampled_from(["numpy", "pymunk"])),
     "discrete": (st.sampled_from([0, 1, "yes", None]), st.booleans()),
     "observations": (st.sampled_from([(), ("camera", "camera"), ("radar",), "camera"]),
-                     st.lists(st.sampled_from(["camera", "lidar", "birdeye", "lidar_scan", "state"]),
-                              min_size=1, max_size=5, unique=True).map(tuple)),
+                     st.lists(st.sampled_from(["camera", "lidar", "birdeye", "lidar_scan", "state", "route"]),
+                              min_size=1, max_size=6, unique=True).map(tuple)),
 }
 
 invalid_driving = st.one_of([st.tuples(st.just(key), invalid) for key, (invalid, _) in DRIVING.items()])

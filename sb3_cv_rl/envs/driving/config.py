@@ -16,7 +16,7 @@ from typing import Any
 from sb3_cv_rl.keys import reject_unknown_keys
 
 #: The sensors an observation Dict can hold, in the order they appear in it.
-SENSOR_NAMES = ("camera", "lidar", "birdeye", "lidar_scan", "state")
+SENSOR_NAMES = ("camera", "lidar", "birdeye", "lidar_scan", "state", "route")
 
 #: The maps ``town=`` accepts, and the CARLA names that mean one of them.
 TOWNS = ("grid", "loop", "random")
@@ -76,7 +76,7 @@ class DrivingConfig:
     """Every setting of the driving world, with gym-carla's names and units.
 
     :param observations: sensor keys of the observation Dict, any of
-        ``camera``, ``lidar``, ``birdeye``, ``lidar_scan``, ``state``.
+        ``camera``, ``lidar``, ``birdeye``, ``lidar_scan``, ``state``, ``route``.
     :param obs_size: side in pixels of every image observation. ``None``: ``obs_range / lidar_bin``
         when ``lidar_bin`` is given (gym-carla's rule), else 64.
     :param lidar_bin: metres per pixel of the LIDAR and bird-eye images. ``None``:

@@ -62,6 +62,9 @@ class DrivingEnv(gym.Env):
       (clipped): ``lateral_distance`` [m] from the route's lane centre (positive to the right),
       ``-delta_yaw`` [rad] (delta_yaw positive when the car points right of the lane), speed
       [m/s], ``vehicle_front`` (1 when a car or walker is ahead in the lane within 15 m).
+    - ``route``: (3,) float32 in [0, -1, 0] .. [1, 1, 1]: the map's next connector lane of the
+      route (intersection or corner): distance to it / 50 m (clipped; 0 on it, 1 when none is
+      that close), its turn / pi (positive to the left), 1 when other lanes cross it.
 
     ``frame_stack=N`` (default 1) stacks the last N frames of every key along its channel axis,
     oldest first: images (S, S, 3N), ``state`` (4N,); ``reset`` fills the stack with the first

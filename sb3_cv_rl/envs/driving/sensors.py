@@ -1,5 +1,6 @@
 """The ego's sensors, one class each with ``space()`` and ``observe(scene)``, chosen by
-``DrivingConfig.observations``: ``camera``, ``lidar``, ``birdeye``, ``lidar_scan``, ``state``.
+``DrivingConfig.observations``: ``camera``, ``lidar``, ``birdeye``, ``lidar_scan``, ``state``,
+``route``.
 
 A :class:`Scene` holds what the sensors look at for one step and computes the shared parts
 (the ego-aligned window, the other cars' outlines) only when a sensor first asks for them.
@@ -331,6 +332,36 @@ class StateSensor(Sensor):
         return np.minimum(np.maximum(scene.state, self.low), self.high, dtype=np.float32)
 
 
+ROUTE_RANGE = 50.0  # [m] how far ahead the route sensor looks for the next connector lane
+
+
+class RouteSensor(Sensor):
+    """What a navigation map tells of the route's next connector lane (an intersection's lane or
+    a corner), ``[distance, turn, crossing]``: the distance along the route to it /
+    ``ROUTE_RANGE`` (50 m), clipped to [0, 1] (0 while the ego is on it, 1 when none lies
+    within 50 m); its heading change / pi, positive for a left turn (0 when none); 1 when
+    other connectors cross or merge into it (an intersection, not a corner). The map alone
+    decides it: no other car enters it."""
+
+    name = "route"
+
+    def space(self) -> spaces.Box:
+        return spaces.Box(np.array([0.0, -1.0, 0.0], np.float32), np.ones(3, np.float32), dtype=np.float32)
+
+    def observe(self, scene: Scene) -> np.ndarray:
+        route, progress = scene.route, scene.progress
+        network = route.network
+        for index in range(route.position_at(progress), len(route.lanes)):
+            distance = route.lane_offsets[index] - progress
+            if distance >= ROUTE_RANGE:
+                break
+            lane = network.lanes[route.lanes[index]]
+            if lane.is_connector:
+                return np.array([max(distance, 0.0) / ROUTE_RANGE, lane.turn / math.pi,
+                                 1.0 if network.conflicts[lane.index] else 0.0], np.float32)
+        return np.array([1.0, 0.0, 0.0], np.float32)
+
+
 SENSORS: dict[str, type[Sensor]] = {
-    cls.name: cls for cls in (CameraSensor, LidarSensor, BirdeyeSensor, LidarScanSensor, StateSensor)
+    cls.name: cls for cls in (CameraSensor, LidarSensor, BirdeyeSensor, LidarScanSensor, StateSensor, RouteSensor)
 }
