@@ -74,8 +74,9 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
                         help="keyword arguments for gymnasium.make, YAML values, e.g. is_slippery=true")
     parser.add_argument("--eval-episodes", type=_non_negative_int, default=None, metavar="N",
                         help="deterministic evaluation episodes after training (default: the preset's)")
-    parser.add_argument("--n-envs", type=_positive_int, default=1, metavar="N",
-                        help="parallel copies of the env for DQN (DummyVecEnv, default 1)")
+    parser.add_argument("--n-envs", type=_positive_int, default=None, metavar="N",
+                        help="parallel copies of the env for DQN (DummyVecEnv; default: the preset's, 1 "
+                             "for most)")
     parser.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"],
                         help="torch device for DQN (default auto)")
     parser.add_argument("--threads", type=_positive_int, default=None, metavar="N",

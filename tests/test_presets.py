@@ -49,6 +49,21 @@ def test_env_kwargs_of_an_entry_are_the_envs_not_the_learners(monkeypatch):
         resolve_preset("qlearning", "FrozenLake-v1", {}, learner_keys("qlearning"))
 
 
+def test_an_entrys_n_envs_sets_the_runs_env_count_unless_n_envs_is_given(monkeypatch, tmp_path):
+    from sb3_cv_rl.training import presets
+    from sb3_cv_rl.training.trainer import TrainSettings, plan_run, run_config
+
+    table = preset_table("dqn")
+    monkeypatch.setattr(presets, "preset_table", lambda algo: {**table, "CartPole-v1": {"n_envs": 3}})
+    plan = plan_run(TrainSettings(env_id="CartPole-v1", output=str(tmp_path)))
+    assert plan.n_envs == 3 and run_config(plan)["n_envs"] == 3  # config.yaml records what ran
+    assert "n_envs" not in plan.preset.learner_kwargs  # a run key, not DQN's
+    assert plan_run(TrainSettings(env_id="CartPole-v1", n_envs=2, output=str(tmp_path))).n_envs == 2
+    monkeypatch.setattr(presets, "preset_table", lambda algo: {**table, "CartPole-v1": {"n_envs": 0}})
+    with pytest.raises(UsageError, match="n_envs must be an integer >= 1, got 0"):
+        plan_run(TrainSettings(env_id="CartPole-v1", output=str(tmp_path)))
+
+
 def test_parse_assignments_uses_yaml_types():
     parsed = parse_assignments(
         ["lr=1e-3", "n=5", "flag=true", "name=abc", "arch=[64, 64]", "kw={net_arch: [32]}", "x=1.5E2"], "--hyperparams"

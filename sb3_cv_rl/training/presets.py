@@ -16,7 +16,7 @@ from sb3_cv_rl.training.demonstrations import Demonstrations, parse_demonstratio
 #: Keys of a preset that configure the run rather than the learner's constructor.
 RUN_KEYS = ("n_timesteps", "eval_episodes", "policy", "reward_scale", "double_q", "eval_every",
             "eval_every_episodes", "choice_episodes", "checkpoint_every", "demonstrations", "auxiliary",
-            "train_env_kwargs")
+            "train_env_kwargs", "n_envs")
 
 #: The key of a preset entry that holds env constructor arguments (e.g. the driving world's
 #: sensor ranges); ``--env-kwargs`` overrides them key by key. Not a ``--hyperparams`` key.
@@ -45,6 +45,9 @@ class Preset:
     #: env arguments for the training envs only, over ``env_kwargs`` (e.g. denser traffic to
     #: learn from); the evaluations play ``env_kwargs``
     train_env_kwargs: dict[str, Any] = field(default_factory=dict)
+    #: parallel copies of the training env (``--n-envs`` overrides it); SB3's ``train_freq``
+    #: counts steps of all of them at once
+    n_envs: int = 1
 
 
 def preset_table(algo: str) -> dict[str, dict[str, Any]]:
@@ -121,6 +124,9 @@ def resolve_preset(
     eval_every_episodes = settings.pop("eval_every_episodes", 10)
     checkpoint_every = settings.pop("checkpoint_every", 0)
     choice_episodes = settings.pop("choice_episodes", 0)
+    n_envs = settings.pop("n_envs", 1)
+    if not isinstance(n_envs, int) or isinstance(n_envs, bool) or n_envs < 1:
+        raise UsageError(f"n_envs must be an integer >= 1, got {n_envs!r}")
     demonstrations = parse_demonstrations(settings.pop("demonstrations", None))
     auxiliary = parse_auxiliary(settings.pop("auxiliary", None))
     if auxiliary is not None and demonstrations is not None:
@@ -132,7 +138,7 @@ def resolve_preset(
     return Preset(algo, env_id, int(n_timesteps), int(eval_episodes), policy, float(reward_scale), double_q,
                   eval_every, max(1, eval_every_episodes), settings, checkpoint_every=checkpoint_every,
                   env_kwargs=env_kwargs, demonstrations=demonstrations, choice_episodes=choice_episodes,
-                  auxiliary=auxiliary, train_env_kwargs=train_env_kwargs)
+                  auxiliary=auxiliary, train_env_kwargs=train_env_kwargs, n_envs=n_envs)
 
 
 def parse_train_env_kwargs(value: Any) -> dict[str, Any]:

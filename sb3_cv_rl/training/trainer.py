@@ -68,7 +68,7 @@ class TrainSettings:
     hyperparams: dict[str, Any] = field(default_factory=dict)
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     eval_episodes: int | None = None
-    n_envs: int = 1
+    n_envs: int | None = None
     device: str = "auto"
     progress: bool = True
     checkpoint_every: int | None = None
@@ -202,6 +202,7 @@ class RunPlan:
     policy: str | None
     tabular_map: Any
     threads: int = 1
+    n_envs: int = 1  # copies of the training env: --n-envs, else the preset's
 
     @property
     def train_env_kwargs(self) -> dict[str, Any]:
@@ -230,7 +231,7 @@ def check_settings(settings: TrainSettings) -> None:
         raise UsageError(f"--timesteps must be a positive integer, got {settings.timesteps}")
     if settings.eval_episodes is not None and settings.eval_episodes < 0:
         raise UsageError(f"--eval-episodes must be >= 0, got {settings.eval_episodes}")
-    if settings.n_envs < 1:
+    if settings.n_envs is not None and settings.n_envs < 1:
         raise UsageError(f"--n-envs must be >= 1, got {settings.n_envs}")
     if settings.checkpoint_every is not None and settings.checkpoint_every < 0:
         raise UsageError(f"--checkpoint-every must be >= 0, got {settings.checkpoint_every}")
@@ -250,7 +251,8 @@ def recorded_preset(config: dict[str, Any]) -> Preset:
                   demonstrations=parse_demonstrations(config.get("demonstrations")),
                   choice_episodes=int(config.get("choice_episodes", 0)),
                   auxiliary=parse_auxiliary(config.get("auxiliary")),
-                  train_env_kwargs=parse_train_env_kwargs(config.get("train_env_kwargs")))
+                  train_env_kwargs=parse_train_env_kwargs(config.get("train_env_kwargs")),
+                  n_envs=int(config.get("n_envs") or 1))
 
 
 def check_train_env(settings: TrainSettings, train_env_kwargs: dict[str, Any], env: Any) -> None:
@@ -281,7 +283,7 @@ def plan_run(settings: TrainSettings, recorded: dict[str, Any] | None = None) ->
     probe = make_env(settings.env_id, settings.env_kwargs)
     try:
         algo = algorithms.choose_algo(settings.algo, probe, settings.env_id)
-        if algo == "qlearning" and settings.n_envs != 1:
+        if algo == "qlearning" and settings.n_envs not in (None, 1):
             raise UsageError("--n-envs applies to dqn only; the tabular Q-learner uses one env")
         if recorded is not None:
             preset = recorded_preset(recorded)
@@ -311,6 +313,7 @@ def plan_run(settings: TrainSettings, recorded: dict[str, Any] | None = None) ->
             policy=policy,
             tabular_map=grid_map(probe) if algo == "qlearning" else None,
             threads=torch_threads(settings.threads, policy),
+            n_envs=preset.n_envs if settings.n_envs is None else settings.n_envs,
         )
     finally:
         probe.close()
@@ -325,6 +328,7 @@ def run_config(plan: RunPlan) -> dict[str, Any]:
         "algo_requested": settings.algo,
         "total_timesteps": plan.total_timesteps,
         "eval_episodes": plan.eval_episodes,
+        "n_envs": plan.n_envs,
         "policy": plan.policy,
         "reward_scale": preset.reward_scale,
         "double_q": preset.double_q,
@@ -493,7 +497,7 @@ def train(settings: TrainSettings, resume_dir: str | Path | None = None) -> dict
         train_env = RecordEpisodes(make_env(settings.env_id, plan.train_env_kwargs), log)
     else:
         auxiliary = plan.preset.auxiliary
-        train_env = make_vec_env(settings.env_id, plan.train_env_kwargs, settings.n_envs, settings.seed, log,
+        train_env = make_vec_env(settings.env_id, plan.train_env_kwargs, plan.n_envs, settings.seed, log,
                                  reward_scale=plan.preset.reward_scale,
                                  wrapper=auxiliary.wrap if auxiliary is not None else None)
     model = algorithms.build_learner(plan.algo, train_env, plan.preset.learner_kwargs, settings.seed,

@@ -24,6 +24,8 @@
 #   train_env_kwargs env arguments for the training envs only, over the run's env_kwargs
 #                  (e.g. {number_of_vehicles: 20}: more traffic to learn from); the
 #                  evaluations play the env without them. They must not change the spaces.
+#   n_envs         copies of the training env acting in one batch when --n-envs is not given
+#                  (default 1); SB3 counts train_freq and gradient_steps per step of all of them
 # Classes are named as strings: policy_kwargs.features_extractor_class (MultiSensorExtractor,
 # CombinedExtractor, ...) and replay_buffer_class (Dict observations default to
 # LeanDictReplayBuffer, which stores each observation once).
