@@ -10,16 +10,15 @@ Four tables, each figure the median of ``--repeats`` runs taken round-robin:
    stepped alone, without the SB3 adapter (the native path's ceiling); and
    ``make_atari_vec_env(preprocessing="book")`` (the book's wrappers in a ``DummyVecEnv``);
 3. DQN training steps/s (acting, storing and one gradient step every 4 env steps) of our
-   preset (80×80 book frames, Double-DQN targets, 3-step returns, 100,000 transitions in
-   ``LeanReplayBuffer``), the preset with SB3's ``NStepReplayBuffer`` (the same samples, every
-   next frame stack stored apart), the same with 1-step targets and each frame stored once
-   (SB3's ``optimize_memory_usage``), the preset with
-   ``ImageExtractor``'s small CNN in place of NatureCNN, the preset on 4 envs that act in one
-   batch (``--n-envs 4``, ``train_freq: 1``: still a gradient step every 4 env steps), the same
-   with plain DQN targets, and rl-zoo3's Atari DQN settings
-   (84×84 AtariWrapper frames, ``VecFrameStack(4)``, plain DQN). All start learning after
-   1,000 steps here, so that the timing covers learning;
-4. one gradient step alone, in milliseconds, for our preset, the same with plain DQN targets,
+   preset (80×80 book frames, 4 envs acting in one batch, plain DQN targets, 3-step returns,
+   100,000 transitions in ``LeanReplayBuffer``), the same with Double-DQN targets, the same on
+   one env (``train_freq: 4``), the preset with SB3's ``NStepReplayBuffer`` (the same samples,
+   every next frame stack stored apart), the same with 1-step targets and each frame stored
+   once (SB3's ``optimize_memory_usage``), the preset with ``ImageExtractor``'s small CNN in
+   place of NatureCNN, and rl-zoo3's Atari DQN settings (84×84 AtariWrapper frames,
+   ``VecFrameStack(4)``, one env, plain DQN). All start learning after 1,000 steps here, so
+   that the timing covers learning;
+4. one gradient step alone, in milliseconds, for our preset, the same with Double-DQN targets,
    with the small CNN, and rl-zoo3's settings, and the hours that the preset's 250,000
    gradient steps take at that rate: the floor under a 1,000,000-step run, before any acting.
 
@@ -133,13 +132,23 @@ SMALL_CNN = {"features_extractor_class": "ImageExtractor", "features_extractor_k
              "net_arch": []}
 
 
+#: Our cases: --hyperparams overrides of the Pong-v0 preset, and the env count (None: the preset's).
+OURS: dict[str, tuple[dict, int | None]] = {
+    "ours": ({}, None),
+    "ours double": ({"double_q": True}, None),
+    "ours 1 env double": ({"double_q": True, "train_freq": 4}, 1),
+    "ours nstep": ({"replay_buffer_class": None}, None),
+    "ours 1-step": ({"n_steps": 1, "optimize_memory_usage": True, "replay_buffer_class": None}, None),
+    "ours small": ({"policy_kwargs": SMALL_CNN}, None),
+}
+
+
 def dqn_model(which: str, seed: int):
-    """A DQN learner with our preset ("ours"; "ours nstep": SB3's NStepReplayBuffer, which keeps
-    every next frame stack apart, in place of LeanReplayBuffer; "ours 1-step": 1-step targets in
-    SB3's ReplayBuffer, frames stored once;
-    "ours plain": plain DQN targets; "ours small": the small CNN of ``ImageExtractor`` in place
-    of NatureCNN; "ours 4 envs": 4 envs acting in one batch, a gradient step every vec step,
-    so still one every 4 env steps; "ours 4 envs plain": the same with plain DQN targets) or
+    """A DQN learner with our preset or one of the changes of ``OURS`` ("ours double":
+    Double-DQN targets; "ours 1 env double": the same on one env, a gradient step every 4 of its
+    steps; "ours nstep": SB3's NStepReplayBuffer, which keeps every next frame stack apart, in
+    place of LeanReplayBuffer; "ours 1-step": 1-step targets in SB3's ReplayBuffer, frames
+    stored once; "ours small": the small CNN of ``ImageExtractor`` in place of NatureCNN), or
     rl-zoo3's Atari settings ("zoo"), learning after 1,000 steps."""
     from stable_baselines3 import DQN
 
@@ -148,19 +157,14 @@ def dqn_model(which: str, seed: int):
     from sb3_cv_rl.training.env_factory import make_vec_env
     from sb3_cv_rl.training.presets import resolve_preset
 
-    if which.startswith("ours"):
-        n_envs = 4 if "4 envs" in which else 1
-        env = make_vec_env("sb3_cv_rl/Pong-v0", {}, n_envs, seed)
+    if which in OURS:
+        overrides, n_envs = OURS[which]
         preset = resolve_preset("dqn", "sb3_cv_rl/Pong-v0", {}, algorithms.learner_keys("dqn"))
-        overrides = {"ours 1-step": {"n_steps": 1, "optimize_memory_usage": True, "replay_buffer_class": None},
-                     "ours nstep": {"replay_buffer_class": None},
-                     "ours plain": {"double_q": False},
-                     "ours 4 envs": {"train_freq": 1},
-                     "ours 4 envs plain": {"train_freq": 1, "double_q": False},
-                     "ours small": {"policy_kwargs": {**preset.learner_kwargs.get("policy_kwargs", {}),
-                                                      **SMALL_CNN}}}.get(which, {})
-        if overrides:
-            preset = resolve_preset("dqn", "sb3_cv_rl/Pong-v0", overrides, algorithms.learner_keys("dqn"))
+        if "policy_kwargs" in overrides:  # the preset's optimiser stays
+            overrides = {"policy_kwargs": {**preset.learner_kwargs.get("policy_kwargs", {}),
+                                           **overrides["policy_kwargs"]}}
+        preset = resolve_preset("dqn", "sb3_cv_rl/Pong-v0", overrides, algorithms.learner_keys("dqn"))
+        env = make_vec_env("sb3_cv_rl/Pong-v0", {}, preset.n_envs if n_envs is None else n_envs, seed)
         kwargs = algorithms.dqn_kwargs(preset.learner_kwargs, env.observation_space)
         kwargs.update(learning_starts=1000)
         return (DoubleDQN if preset.double_q else DQN)("CnnPolicy", env, seed=seed, device="cpu", **kwargs)
@@ -234,28 +238,25 @@ table("2. make_atari_vec_env as an SB3 VecEnv, steps/s over all envs",
         f"{vec[f'ale {n}']:,.0f} ({vec[f'ale {n}'] / vec[f'sb3 {n}']:.2f}x)", f"{vec[f'book {n}']:,.0f}")
        for n in args.envs])
 
-training = medians({which: dqn_training(which) for which in ("ours", "ours nstep", "ours 1-step", "ours small",
-                                                              "ours 4 envs", "ours 4 envs plain", "zoo")})
-table("3. DQN learning, env steps/s (one gradient step of batch 32 every 4 steps)",
-      ("settings", "steps/s", "ratio to rl-zoo3"),
-      [("our Pong-v0 preset (80x80, Double DQN, 3-step)", f"{training['ours']:.1f}",
-        f"{training['ours'] / training['zoo']:.2f}x"),
-       ("the preset with SB3's NStepReplayBuffer (next frames stored apart)", f"{training['ours nstep']:.1f}",
-        f"{training['ours nstep'] / training['zoo']:.2f}x"),
-       ("the same with 1-step targets, frames stored once", f"{training['ours 1-step']:.1f}",
-        f"{training['ours 1-step'] / training['zoo']:.2f}x"),
-       ("the preset with ImageExtractor's small CNN", f"{training['ours small']:.1f}",
-        f"{training['ours small'] / training['zoo']:.2f}x"),
-       ("the preset on 4 envs acting in one batch (train_freq 1: a gradient step every 4 env steps)",
-        f"{training['ours 4 envs']:.1f}", f"{training['ours 4 envs'] / training['zoo']:.2f}x"),
-       ("the same with plain DQN targets", f"{training['ours 4 envs plain']:.1f}",
-        f"{training['ours 4 envs plain'] / training['zoo']:.2f}x"),
-       ("rl-zoo3 Atari DQN (84x84 AtariWrapper)", f"{training['zoo']:.1f}", "1.00x")])
+TRAINING_CASES = {
+    "ours": "our Pong-v0 preset (80x80, 4 envs in one batch, plain DQN, 3-step)",
+    "ours double": "the preset with Double-DQN targets",
+    "ours 1 env double": "the same on one env (train_freq 4)",
+    "ours nstep": "the preset with SB3's NStepReplayBuffer (next frames stored apart)",
+    "ours 1-step": "the preset with 1-step targets, frames stored once",
+    "ours small": "the preset with ImageExtractor's small CNN",
+    "zoo": "rl-zoo3 Atari DQN (84x84 AtariWrapper, one env)",
+}
+training = medians({which: dqn_training(which) for which in TRAINING_CASES})
+table("3. DQN learning, env steps/s (one gradient step of batch 32 every 4 env steps)",
+      ("settings", "steps/s", "ratio to rl-zoo3", "ratio to the preset"),
+      [(label, f"{training[which]:.1f}", f"{training[which] / training['zoo']:.2f}x",
+        f"{training[which] / training['ours']:.2f}x") for which, label in TRAINING_CASES.items()])
 
-steps = medians({which: gradient_step(which) for which in ("ours", "ours plain", "ours small", "zoo")})
+steps = medians({which: gradient_step(which) for which in ("ours", "ours double", "ours small", "zoo")})
 GRADIENT_STEPS = 250_000  # the preset's 1,000,000 env steps, one gradient step every 4
 table(f"4. One gradient step alone (batch 32), and {GRADIENT_STEPS:,} of them: the preset's 1,000,000 env steps",
       ("settings", "ms", f"hours for {GRADIENT_STEPS:,}"),
       [(label, f"{steps[which]:.1f}", f"{steps[which] * GRADIENT_STEPS / 3.6e6:.2f}") for which, label in
-       (("ours", "our Pong-v0 preset (80x80, Double DQN)"), ("ours plain", "the same with plain DQN targets"),
+       (("ours", "our Pong-v0 preset (80x80, plain DQN)"), ("ours double", "the same with Double-DQN targets"),
         ("ours small", "the preset with ImageExtractor's small CNN"), ("zoo", "rl-zoo3 Atari DQN (84x84, plain DQN)"))])

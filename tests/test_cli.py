@@ -223,6 +223,7 @@ def test_train_pong_then_evaluate_and_record(run_cli, tmp_path):
     run_dir = only_run_dir(tmp_path / "out")
     config = yaml.safe_load((run_dir / "config.yaml").read_text())
     assert config["policy"] == "CnnPolicy" and config["hyperparams"]["target_update_interval"] == 1000
+    assert config["n_envs"] == 4 and not config["double_q"]  # the preset's 4 envs in one batch, plain DQN
     assert config["torch_threads"] == 1  # a CNN: every core, but at most OMP_NUM_THREADS (1 in run_cli)
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["total_timesteps"] == 300 and -21 <= summary["mean_return"] <= 21
@@ -239,7 +240,8 @@ def test_train_pong_then_evaluate_and_record(run_cli, tmp_path):
 def test_train_pong_on_the_native_vector_env(run_cli, tmp_path):
     result = run_cli("--env", "sb3_cv_rl/Pong-v0", "--env-kwargs", "preprocessing=nature", "--n-envs", "2",
                      "--timesteps", "2000", "--output", "out", "--no-progress", "--eval-episodes", "0",
-                     "--hyperparams", "learning_starts=500", "buffer_size=1000", "eval_every=0", script="train.py")
+                     "--hyperparams", "learning_starts=500", "buffer_size=1000", "eval_every=0",
+                     "train_freq=2", script="train.py")  # a gradient step every 4 env steps, as the preset's
     assert result.returncode == 0, result.stderr
     run_dir = only_run_dir(tmp_path / "out")
     rows = (run_dir / "progress.csv").read_text().splitlines()[1:]

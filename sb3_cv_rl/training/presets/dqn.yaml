@@ -154,11 +154,13 @@ sb3_cv_rl/DrivingBook-v0:
   exploration_fraction: 0.2
 
 # Pong from the book's 80x80 frames, 4 stacked (sb3_cv_rl/Pong-v0). rl-zoo3's Atari settings
-# (train every 4, Huber loss, target network every 1,000 steps: the book's "fixed targets",
-# epsilon falling linearly to 0.01) with a sample budget cut for a CPU: learning starts at
-# 10,000 steps instead of 100,000, epsilon reaches 0.01 after 100,000 of 1,000,000 steps, and
-# 3-step returns: 0.93x the steps/s of 1-step targets (2026-12-17), and +18 over 20
-# games at 1,000,000 steps where 1-step targets reached +16.6 (docs/training.md#pong).
+# (plain DQN targets, Huber loss, a gradient step every 4 env steps, target network every 1,000
+# steps: the book's "fixed targets", epsilon falling linearly to 0.01) with a sample budget cut
+# for a CPU: learning starts at 10,000 steps instead of 100,000, epsilon reaches 0.01 after
+# 100,000 of 1,000,000 steps, and 3-step returns. 4 envs act in one batch (n_envs: 4; SB3's
+# train_freq counts steps of all 4, so train_freq: 1 is still a gradient step every 4 env
+# steps): with plain DQN targets 1.36x the steps/s of one env with Double DQN targets
+# (benchmarks/atari_speed.py, 2026-12-22). With --n-envs 1, give train_freq=4.
 # LeanReplayBuffer stores each frame stack once, with the n-step returns: 25.6 KB a transition,
 # 2.56 GB for 100,000, where SB3's NStepReplayBuffer (the same samples) keeps every next stack
 # apart, 5.12 GB. A Pong game ends at 21 points long before ALE's 108,000-frame limit,
@@ -167,7 +169,7 @@ sb3_cv_rl/Pong-v0:
   n_timesteps: 1000000
   eval_episodes: 20
   policy: CnnPolicy
-  double_q: true
+  n_envs: 4
   eval_every: 50000
   eval_every_episodes: 5
   checkpoint_every: 50000
@@ -176,7 +178,7 @@ sb3_cv_rl/Pong-v0:
   learning_starts: 10000
   batch_size: 32
   gamma: 0.99
-  train_freq: 4
+  train_freq: 1
   gradient_steps: 1
   target_update_interval: 1000
   exploration_fraction: 0.1
