@@ -280,12 +280,15 @@ def save_learner(algo: str, model: Any, run_dir: Path) -> Path:
 def save_sb3_model(model: Any, path: Path) -> Path:
     """``model.save(path)`` atomically (a temporary name in the same folder, then a rename),
     deflate-compressed: SB3 stores its zip's members uncompressed, and a Pong DQN's weights
-    and Adam moments (20.4 MB) deflate to about 15.6 MB. Plain ``DQN.load`` reads it."""
+    and Adam moments (20.4 MB) deflate to about 15.6 MB. Plain ``DQN.load`` reads it: the
+    replay buffer's class and arguments are left out (the buffer itself never is saved here),
+    so a zip trained with ``LeanReplayBuffer`` loads where only SB3 is installed, with SB3's
+    default buffer. ``--resume`` loads weights into a learner built from the preset."""
     # SB3 appends ".zip" to a name without it, so the temporary names keep the suffix
     stored = path.parent / f".tmp-{os.getpid()}-stored-{path.name}"
     deflated = path.parent / f".tmp-{os.getpid()}-{path.name}"
     try:
-        model.save(stored)
+        model.save(stored, exclude=["replay_buffer_class", "replay_buffer_kwargs"])
         with zipfile.ZipFile(stored) as source, \
                 zipfile.ZipFile(deflated, "w", zipfile.ZIP_DEFLATED, compresslevel=6) as target:
             for member in source.infolist():
