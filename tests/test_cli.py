@@ -186,7 +186,9 @@ def test_train_dqn_on_the_driving_world_logs_route_and_collisions(run_cli, tmp_p
 
     model = DQN.load(run_dir / "model.zip", device="cpu")
     assert isinstance(model.policy.q_net.features_extractor, MultiSensorExtractor)
-    assert model.replay_buffer_class is LeanDictReplayBuffer
+    # the run learnt with LeanDictReplayBuffer (its start line, above); the zip leaves the buffer's
+    # class out, so that plain SB3 loads it with its own default for a Dict
+    assert model.replay_buffer_class is not LeanDictReplayBuffer
 
 
 def evaluate_shipped(run_cli, name: str, *args: str) -> tuple[dict, str]:
