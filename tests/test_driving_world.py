@@ -169,6 +169,18 @@ def test_lateral_distance_and_delta_yaw_on_a_curved_lane(turn_sign):
         assert heading_error(tangent - 0.2, heading) == pytest.approx(0.2, abs=2e-3)
 
 
+def test_next_connector_is_the_first_connector_lane_at_or_after_the_progress():
+    network = grid_town()
+    connector = next(lane for lane in network.lanes if lane.is_connector)
+    before, after = connector.predecessors[0], connector.successors[0]
+    route = Route(network, [before, connector.index, after], 0.0, 50.0)
+    before_length = network.lanes[before].length
+    assert route.next_connector(0.0) == 1
+    assert route.next_connector(before_length - 0.5) == 1
+    assert route.next_connector(before_length + 0.5 * connector.length) == 1  # on it
+    assert route.next_connector(before_length + connector.length + 1.0) is None  # past it: no other
+
+
 # ---------------------------------------------------------------------- vehicle_front
 def test_vehicle_front_turns_on_within_15_m_and_off_beyond():
     env = DrivingEnv(observations=("state",), number_of_vehicles=2, task_mode="fixed")

@@ -132,6 +132,15 @@ class Route:
         previous = self.lanes[position - 1] if position > 0 else -1
         return lane, min(max(lane_s, 0.0), self.network.lanes[lane].length), previous
 
+    def next_connector(self, s: float) -> int | None:
+        """Index in :attr:`lanes` of the first connector lane (an intersection's lane or a
+        corner) at or after route progress ``s``; None if the route has none left."""
+        lanes = self.network.lanes
+        for index in range(self.position_at(s), len(self.lanes)):
+            if lanes[self.lanes[index]].is_connector:
+                return index
+        return None
+
     def position_at(self, s: float) -> int:
         """Index in :attr:`lanes` of the lane at route progress ``s``."""
         i = min(max(bisect.bisect_right(self._s_list, s) - 1, 0), len(self._s_list) - 2)

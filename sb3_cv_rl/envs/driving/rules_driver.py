@@ -52,17 +52,15 @@ def next_intersection(world: Any) -> Intersection | None:
     """
     simulation, route, progress = world._simulation, world._route, world._progress
     network, traffic = simulation.network, simulation.traffic
-    position = route.position_at(progress)
-    for index in range(position, min(position + 3, len(route.lanes))):
-        lane = route.lanes[index]
-        if not network.is_connector[lane]:
-            continue
-        conflicts, own_entry = network.conflicts[lane] | {lane}, network.connector_entries[lane]
-        cars = enumerate(zip(traffic.reserved.tolist(), traffic.lane.tolist(), strict=True))
-        holders = [car for car, (held, car_lane) in cars if car_lane != own_entry
-                   and (held in conflicts or (network.is_connector[car_lane] and car_lane in conflicts))]
-        return Intersection(route.lane_offsets[index] - progress, lane, holders)
-    return None
+    index = route.next_connector(progress)
+    if index is None or index >= route.position_at(progress) + 3:
+        return None
+    lane = route.lanes[index]
+    conflicts, own_entry = network.conflicts[lane] | {lane}, network.connector_entries[lane]
+    cars = enumerate(zip(traffic.reserved.tolist(), traffic.lane.tolist(), strict=True))
+    holders = [car for car, (held, car_lane) in cars if car_lane != own_entry
+               and (held in conflicts or (network.is_connector[car_lane] and car_lane in conflicts))]
+    return Intersection(route.lane_offsets[index] - progress, lane, holders)
 
 
 def crossing_traffic(world: Any, lane: int) -> dict[int, float]:

@@ -350,16 +350,13 @@ class RouteSensor(Sensor):
 
     def observe(self, scene: Scene) -> np.ndarray:
         route, progress = scene.route, scene.progress
+        index = route.next_connector(progress)
+        if index is None or route.lane_offsets[index] - progress >= ROUTE_RANGE:
+            return np.array([1.0, 0.0, 0.0], np.float32)
         network = route.network
-        for index in range(route.position_at(progress), len(route.lanes)):
-            distance = route.lane_offsets[index] - progress
-            if distance >= ROUTE_RANGE:
-                break
-            lane = network.lanes[route.lanes[index]]
-            if lane.is_connector:
-                return np.array([max(distance, 0.0) / ROUTE_RANGE, lane.turn / math.pi,
-                                 1.0 if network.conflicts[lane.index] else 0.0], np.float32)
-        return np.array([1.0, 0.0, 0.0], np.float32)
+        lane = network.lanes[route.lanes[index]]
+        return np.array([max(route.lane_offsets[index] - progress, 0.0) / ROUTE_RANGE, lane.turn / math.pi,
+                         1.0 if network.conflicts[lane.index] else 0.0], np.float32)
 
 
 SENSORS: dict[str, type[Sensor]] = {
