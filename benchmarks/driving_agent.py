@@ -74,6 +74,9 @@ evaluation seeds for
               teacher-visible-cautious with the route key beside the images and the state: the
               map's distance to the route's next intersection, its turn and whether other lanes
               cross it (what a navigation map knows), so that the images need show only the cars
+  teacher-visible-crash-1000, teacher-visible-cautious-crash-1000  teacher-visible and
+              teacher-visible-cautious with a collision costing 1000 instead of 200 in the
+              training envs' reward (train_env_kwargs; the evaluations keep the env's reward)
 
 Every DQN agent is train.py's preset for the env with only the named change (the agents from
 state to aux-0.01 without the preset's teacher labels: multi is the preset before them), trained through
@@ -179,6 +182,11 @@ AGENTS["teacher-visible-cautious-x2"] = ({}, {**AGENTS["teacher-visible-cautious
 ROUTE_MAP = {"observations": ["camera", "lidar", "state", "route"]}
 AGENTS["teacher-visible-route"] = (ROUTE_MAP, AGENTS["teacher-visible"][1])
 AGENTS["teacher-visible-cautious-route"] = (ROUTE_MAP, AGENTS["teacher-visible-cautious"][1])
+#: teacher-visible and teacher-visible-cautious with a collision costing 1000 instead of 200 in the
+#: training envs' reward (the evaluations keep the env's): the TD loss then backs the labels' braking.
+COSTLY_CRASH = {"train_env_kwargs": {"reward_weights": {"r_collision": 1000}}}
+AGENTS["teacher-visible-crash-1000"] = ({}, {**AGENTS["teacher-visible"][1], **COSTLY_CRASH})
+AGENTS["teacher-visible-cautious-crash-1000"] = ({}, {**AGENTS["teacher-visible-cautious"][1], **COSTLY_CRASH})
 DRIVERS = ["random", *TEACHERS, "cruise"]  # no training: random actions, the teachers, the lane keeper
 NAMES = [*DRIVERS, *AGENTS]
 
