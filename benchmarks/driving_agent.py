@@ -77,6 +77,10 @@ evaluation seeds for
   teacher-visible-crash-1000, teacher-visible-cautious-crash-1000  teacher-visible and
               teacher-visible-cautious with a collision costing 1000 instead of 200 in the
               training envs' reward (train_env_kwargs; the evaluations keep the env's reward)
+  teacher-visible-score, teacher-visible-cautious-score  teacher-visible and
+              teacher-visible-cautious keeping the model of the best driving score (CARLA's
+              leaderboard score: route completion times a collision's penalty) in the periodic
+              evaluations and the final choice, instead of the best mean return (select_by)
 
 Every DQN agent is train.py's preset for the env with only the named change (the agents from
 state to aux-0.01 without the preset's teacher labels: multi is the preset before them), trained through
@@ -187,6 +191,10 @@ AGENTS["teacher-visible-cautious-route"] = (ROUTE_MAP, AGENTS["teacher-visible-c
 COSTLY_CRASH = {"train_env_kwargs": {"reward_weights": {"r_collision": 1000}}}
 AGENTS["teacher-visible-crash-1000"] = ({}, {**AGENTS["teacher-visible"][1], **COSTLY_CRASH})
 AGENTS["teacher-visible-cautious-crash-1000"] = ({}, {**AGENTS["teacher-visible-cautious"][1], **COSTLY_CRASH})
+#: teacher-visible and teacher-visible-cautious keeping the model of the best driving score
+#: (CARLA's: route completion times a collision's penalty) instead of the best mean return.
+AGENTS["teacher-visible-score"] = ({}, {**AGENTS["teacher-visible"][1], "select_by": "driving_score"})
+AGENTS["teacher-visible-cautious-score"] = ({}, {**AGENTS["teacher-visible-cautious"][1], "select_by": "driving_score"})
 DRIVERS = ["random", *TEACHERS, "cruise"]  # no training: random actions, the teachers, the lane keeper
 NAMES = [*DRIVERS, *AGENTS]
 

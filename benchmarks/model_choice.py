@@ -41,7 +41,8 @@ def judge(run: Path, choice_episodes: int, eval_episodes: int) -> dict[str, Any]
                                                                                  algorithms.MODEL_FILES["dqn"]))
         if best.num_timesteps == last.num_timesteps:
             return None
-        choice = pick_model(best, last, env, choice_episodes, seed + CHOICE_SEED_OFFSET)
+        choice = pick_model(best, last, env, choice_episodes, seed + CHOICE_SEED_OFFSET,
+                            config.get("select_by") or "mean_return")
         tested = {name: evaluate(model, env, eval_episodes, seed=seed + EVAL_SEED_OFFSET).summary()
                   for name, model in (("best model", best), ("last model", last))}
     finally:

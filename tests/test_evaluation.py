@@ -6,9 +6,10 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import pytest
 from gymnasium import spaces
 
-from sb3_cv_rl.training.evaluation import RandomAgent, evaluate, figures_text
+from sb3_cv_rl.training.evaluation import RandomAgent, driving_score, evaluate, figures_text
 
 
 class ScriptedEnds(gym.Env):
@@ -49,10 +50,26 @@ def test_an_env_without_collisions_ends_by_termination_or_time_limit():
     summary = evaluate(RandomAgent(env.action_space), env, n_episodes=4, seed=0).summary()
     assert sum(summary["episode_ends"].values()) == 4
     assert set(summary["episode_ends"]) <= {"terminated", "time limit"}
-    assert "collision_rate" not in summary
+    assert "collision_rate" not in summary and "driving_score" not in summary
+
+
+@pytest.mark.parametrize("collision, score", [(False, 0.8), ("vehicle", 0.48), ("walker", 0.4), ("kerb", 0.52),
+                                              ("building", 0.52), (True, 0.52)])
+def test_the_driving_score_is_the_route_completion_times_carlas_collision_penalty(collision, score):
+    assert driving_score(0.8, collision) == pytest.approx(score)
+
+
+def test_the_driving_score_of_an_evaluation_is_its_episodes_mean():
+    env = ScriptedEnds()
+    summary = evaluate(RandomAgent(env.action_space), env, n_episodes=8).summary()
+    # route completion 0.5 in every episode: vehicle, success, out, time, vehicle, walker, True, out
+    expected = 0.5 * (0.6 + 1 + 1 + 1 + 0.6 + 0.5 + 0.65 + 1) / 8
+    assert summary["driving_score"] == pytest.approx(expected)
 
 
 def test_figures_text_names_the_figures_the_summary_has():
     assert figures_text({"mean_return": 2.0, "std_return": 0.5}) == "mean return 2.000 ± 0.500"
     assert figures_text({"mean_return": 2.0, "std_return": 0.5, "route_completion": 0.25, "collision_rate": 0.1}) \
         == "mean return 2.000 ± 0.500, route 0.250, collisions 0.100"
+    assert figures_text({"mean_return": 2.0, "std_return": 0.5, "driving_score": 0.75}) \
+        == "mean return 2.000 ± 0.500, driving score 0.750"

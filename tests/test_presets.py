@@ -64,6 +64,23 @@ def test_an_entrys_n_envs_sets_the_runs_env_count_unless_n_envs_is_given(monkeyp
         plan_run(TrainSettings(env_id="CartPole-v1", output=str(tmp_path)))
 
 
+def test_select_by_is_recorded_and_refused_where_the_env_has_no_driving_score(tmp_path):
+    from sb3_cv_rl.training.trainer import TrainSettings, plan_run, recorded_preset, run_config
+
+    plan = plan_run(TrainSettings(env_id="sb3_cv_rl/Driving-v0", output=str(tmp_path),
+                                  hyperparams={"select_by": "driving_score"}))
+    assert plan.preset.select_by == "driving_score" and run_config(plan)["select_by"] == "driving_score"
+    assert recorded_preset(run_config(plan)).select_by == "driving_score"  # a resumed run keeps it
+    assert "select_by" not in plan.preset.learner_kwargs
+    assert plan_run(TrainSettings(env_id="CartPole-v1", output=str(tmp_path))).preset.select_by == "mean_return"
+    with pytest.raises(UsageError, match="select_by: driving_score needs an env that reports route_completion "
+                                         "and collision; CartPole-v1 does not report route_completion or collision"):
+        plan_run(TrainSettings(env_id="CartPole-v1", output=str(tmp_path), hyperparams={"select_by": "driving_score"}))
+    with pytest.raises(UsageError, match="select_by must be one of mean_return, driving_score, got 'route'"):
+        plan_run(TrainSettings(env_id="CartPole-v1", output=str(tmp_path), hyperparams={"select_by": "route"}))
+    assert not any(tmp_path.iterdir())  # nothing written
+
+
 def test_parse_assignments_uses_yaml_types():
     parsed = parse_assignments(
         ["lr=1e-3", "n=5", "flag=true", "name=abc", "arch=[64, 64]", "kw={net_arch: [32]}", "x=1.5E2"], "--hyperparams"

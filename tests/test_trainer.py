@@ -109,6 +109,46 @@ def test_the_model_choice_keeps_the_better_of_best_and_last_model_on_fresh_episo
     assert final["mean_return"] == summary["mean_return"]  # the final evaluation plays the kept model
 
 
+class ScriptedSummaries:
+    """Stands in for ``evaluate``: each call returns the next of ``summaries``."""
+
+    def __init__(self, summaries):
+        self.summaries = iter(summaries)
+
+    def __call__(self, *args, **kwargs):
+        summary = dict(next(self.summaries))
+        return type("Result", (), {"summary": lambda self: summary})()
+
+
+@pytest.mark.parametrize("select_by, best_step", [("mean_return", 1000), ("driving_score", 2000)])
+def test_the_best_model_is_the_one_of_the_highest_select_by_figure(monkeypatch, tmp_path, select_by, best_step):
+    from sb3_cv_rl.training import callbacks
+
+    # a slow driver that runs out of time collects more return than one that completes its route
+    rounds = [{"mean_return": 4800.0, "driving_score": 0.60}, {"mean_return": 4300.0, "driving_score": 0.95},
+              {"mean_return": 4500.0, "driving_score": 0.80}]
+    monkeypatch.setattr(callbacks, "evaluate", ScriptedSummaries(rounds))
+    saved = []
+    monkeypatch.setattr(callbacks, "save_sb3_model", lambda model, path: saved.append(keep_best.num_timesteps))
+    keep_best = callbacks.KeepBestModel(None, tmp_path / "best_model.zip", 10, seed=0, select_by=select_by)
+    keep_best.model = object()
+    for step in (1000, 2000, 3000):
+        keep_best.num_timesteps = step
+        keep_best._on_step()
+    assert keep_best.best_step == best_step and saved[-1] == best_step
+    assert [h["timesteps"] for h in keep_best.history] == [1000, 2000, 3000]
+
+
+@pytest.mark.parametrize("select_by, kept", [("mean_return", "best model"), ("driving_score", "last model")])
+def test_the_model_choice_ranks_the_two_models_by_select_by(monkeypatch, select_by, kept):
+    from sb3_cv_rl.training import trainer
+
+    monkeypatch.setattr(trainer, "evaluate", ScriptedSummaries([{"mean_return": 3996.0, "driving_score": 0.55},
+                                                                {"mean_return": 3974.0, "driving_score": 0.70}]))
+    choice = trainer.pick_model("best", "last", None, 20, 40_000, select_by)
+    assert choice["kept"] == kept and choice["select_by"] == select_by
+
+
 def test_the_learner_sees_scaled_rewards_and_the_log_the_envs_own():
     import numpy as np
 

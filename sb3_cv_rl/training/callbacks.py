@@ -55,23 +55,25 @@ class SaveProgress(BaseCallback):
 
 class KeepBestModel(BaseCallback):
     """Plays ``episodes`` deterministic episodes on ``env`` (always from the same seed, so every
-    round starts the same episodes) and saves the model to ``path`` (atomically) when its mean
-    return is the best so far, as rl-zoo3's ``best_model.zip``. ``history`` keeps each round's
-    figures.
+    round starts the same episodes) and saves the model to ``path`` (atomically) when its
+    figure ``select_by`` (the mean return, as rl-zoo3's ``best_model.zip``, or the driving
+    score) is the best so far. ``history`` keeps each round's figures.
 
     :param env: a single evaluation env, apart from the training envs.
     :param path: where the best model goes.
     :param episodes: episodes per evaluation.
     :param seed: seed of each evaluation's first episode.
+    :param select_by: a figure of the evaluation's summary, one of ``SELECTION_FIGURES``.
     """
 
-    def __init__(self, env: Any, path: str | Path, episodes: int, seed: int) -> None:
+    def __init__(self, env: Any, path: str | Path, episodes: int, seed: int, select_by: str = "mean_return") -> None:
         super().__init__()
         self.env = env
         self.path = Path(path)
         self.episodes = episodes
         self.seed = seed
-        self.best_return = -math.inf
+        self.select_by = select_by
+        self.best_score = -math.inf
         self.best_step: int | None = None
         self.history: list[dict[str, Any]] = []
 
@@ -79,12 +81,13 @@ class KeepBestModel(BaseCallback):
         figures = evaluate(self.model, self.env, self.episodes, seed=self.seed).summary()
         figures["timesteps"] = self.num_timesteps
         self.history.append(figures)
-        better = figures["mean_return"] > self.best_return
+        better = figures[self.select_by] > self.best_score
         if better:
-            self.best_return, self.best_step = figures["mean_return"], self.num_timesteps
+            self.best_score, self.best_step = figures[self.select_by], self.num_timesteps
             save_sb3_model(self.model, self.path)
         extras = [f"{label} {figures[key]:.2f}" for key, label in
-                  (("route_completion", "route"), ("collision_rate", "collisions")) if key in figures]
+                  (("route_completion", "route"), ("collision_rate", "collisions"), ("driving_score", "driving score"))
+                  if key in figures]
         print(f"evaluation at {self.num_timesteps} steps: mean return {figures['mean_return']:.1f}"
               + "".join(f", {e}" for e in extras) + (" (best so far, saved)" if better else ""),
               file=sys.stderr, flush=True)

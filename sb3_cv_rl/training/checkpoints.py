@@ -116,7 +116,7 @@ def write_checkpoint(run_path: Path, algo: str, model: Any, log: EpisodeLog, wal
         state: dict[str, Any] = {"step": int(model.num_timesteps), "wall_time_s": round(wall_time_s, 3),
                                  "episodes": len(log.rows), "replay_buffer": (staging / BUFFER_FILE).is_file()}
         if keep_best is not None:
-            state["best_model"] = {"best_return": keep_best.best_return, "best_step": keep_best.best_step,
+            state["best_model"] = {"best_score": keep_best.best_score, "best_step": keep_best.best_step,
                                    "history": keep_best.history}
         write_text_atomic(staging / STATE_FILE, json.dumps(state, indent=2) + "\n")
     except BaseException:

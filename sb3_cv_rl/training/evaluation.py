@@ -9,6 +9,25 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+#: CARLA leaderboard's infraction penalties for collisions: its driving score multiplies an
+#: episode's route completion by the penalty of each infraction. Collisions with pedestrians
+#: and with vehicles by name; any other collision (kerb, building) is a static one.
+COLLISION_PENALTIES = {"walker": 0.50, "vehicle": 0.60}
+STATIC_COLLISION_PENALTY = 0.65
+
+#: What the best-model keeping and the model choice may rank models by (preset key ``select_by``).
+SELECTION_FIGURES = ("mean_return", "driving_score")
+
+
+def driving_score(route_completion: float, collision: Any) -> float:
+    """An episode's driving score, as CARLA's leaderboard counts it: the route completion times
+    the penalty of the collision that ended it (``collision``: False, True, or what was hit)."""
+    if not collision:
+        return route_completion
+    penalty = COLLISION_PENALTIES.get(collision, STATIC_COLLISION_PENALTY) if isinstance(collision, str) \
+        else STATIC_COLLISION_PENALTY
+    return route_completion * penalty
+
 
 @dataclass
 class EvaluationResult:
@@ -19,6 +38,7 @@ class EvaluationResult:
     successes: list[bool] = field(default_factory=list)
     route_completions: list[float] = field(default_factory=list)
     collisions: list[bool] = field(default_factory=list)
+    driving_scores: list[float] = field(default_factory=list)
     ends: list[str] = field(default_factory=list)
     frames: list[np.ndarray] = field(default_factory=list)
 
@@ -28,7 +48,8 @@ class EvaluationResult:
 
     def summary(self) -> dict[str, Any]:
         """``mean_return``, ``std_return`` and, where the env defines them, ``success_rate``,
-        ``route_completion`` and ``collision_rate``; ``episode_ends``, how many episodes ended
+        ``route_completion``, ``collision_rate`` and ``driving_score`` (:func:`driving_score`,
+        where it reports both route completion and collisions); ``episode_ends``, how many episodes ended
         which way (:func:`episode_end`), the most frequent first."""
         result: dict[str, Any] = {
             "eval_episodes": self.episodes,
@@ -42,6 +63,8 @@ class EvaluationResult:
             result["route_completion"] = float(np.mean(self.route_completions))
         if self.collisions:
             result["collision_rate"] = float(np.mean(self.collisions))
+        if self.driving_scores:
+            result["driving_score"] = float(np.mean(self.driving_scores))
         if self.ends:
             counts = Counter(self.ends).items()
             result["episode_ends"] = dict(sorted(counts, key=lambda item: (-item[1], item[0])))
@@ -50,9 +73,10 @@ class EvaluationResult:
 
 def figures_text(summary: dict[str, Any]) -> str:
     """An evaluation's figures in words: ``mean return R ± S`` and, where the summary has them,
-    success, route completion and collision rate."""
+    success, route completion, collision rate and driving score."""
     parts = [f"mean return {summary['mean_return']:.3f} ± {summary['std_return']:.3f}"]
-    for key, label in (("success_rate", "success"), ("route_completion", "route"), ("collision_rate", "collisions")):
+    for key, label in (("success_rate", "success"), ("route_completion", "route"), ("collision_rate", "collisions"),
+                       ("driving_score", "driving score")):
         if summary.get(key) is not None:
             parts.append(f"{label} {summary[key]:.3f}")
     return ", ".join(parts)
@@ -156,6 +180,8 @@ def evaluate(
             result.route_completions.append(float(info["route_completion"]))
         if "collision" in info:
             result.collisions.append(bool(info["collision"]))
+            if "route_completion" in info:
+                result.driving_scores.append(driving_score(float(info["route_completion"]), info["collision"]))
         result.ends.append(episode_end(info, terminated, success))
         if bar is not None:
             bar.update(1)

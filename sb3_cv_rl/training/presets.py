@@ -12,11 +12,12 @@ from sb3_cv_rl.errors import UsageError
 from sb3_cv_rl.keys import reject_unknown_keys
 from sb3_cv_rl.training.auxiliary import Auxiliary, parse_auxiliary
 from sb3_cv_rl.training.demonstrations import Demonstrations, parse_demonstrations
+from sb3_cv_rl.training.evaluation import SELECTION_FIGURES
 
 #: Keys of a preset that configure the run rather than the learner's constructor.
 RUN_KEYS = ("n_timesteps", "eval_episodes", "policy", "reward_scale", "double_q", "eval_every",
             "eval_every_episodes", "choice_episodes", "checkpoint_every", "demonstrations", "auxiliary",
-            "train_env_kwargs", "n_envs")
+            "train_env_kwargs", "n_envs", "select_by")
 
 #: The key of a preset entry that holds env constructor arguments (e.g. the driving world's
 #: sensor ranges); ``--env-kwargs`` overrides them key by key. Not a ``--hyperparams`` key.
@@ -48,6 +49,9 @@ class Preset:
     #: parallel copies of the training env (``--n-envs`` overrides it); SB3's ``train_freq``
     #: counts steps of all of them at once
     n_envs: int = 1
+    #: the figure that the best-model keeping and the model choice rank models by: the mean
+    #: return, or the driving score of envs that report route completion and collisions
+    select_by: str = "mean_return"
 
 
 def preset_table(algo: str) -> dict[str, dict[str, Any]]:
@@ -127,6 +131,9 @@ def resolve_preset(
     n_envs = settings.pop("n_envs", 1)
     if not isinstance(n_envs, int) or isinstance(n_envs, bool) or n_envs < 1:
         raise UsageError(f"n_envs must be an integer >= 1, got {n_envs!r}")
+    select_by = settings.pop("select_by", "mean_return")
+    if select_by not in SELECTION_FIGURES:
+        raise UsageError(f"select_by must be one of {', '.join(SELECTION_FIGURES)}, got {select_by!r}")
     demonstrations = parse_demonstrations(settings.pop("demonstrations", None))
     auxiliary = parse_auxiliary(settings.pop("auxiliary", None))
     if auxiliary is not None and demonstrations is not None:
@@ -138,7 +145,7 @@ def resolve_preset(
     return Preset(algo, env_id, int(n_timesteps), int(eval_episodes), policy, float(reward_scale), double_q,
                   eval_every, max(1, eval_every_episodes), settings, checkpoint_every=checkpoint_every,
                   env_kwargs=env_kwargs, demonstrations=demonstrations, choice_episodes=choice_episodes,
-                  auxiliary=auxiliary, train_env_kwargs=train_env_kwargs, n_envs=n_envs)
+                  auxiliary=auxiliary, train_env_kwargs=train_env_kwargs, n_envs=n_envs, select_by=select_by)
 
 
 def parse_train_env_kwargs(value: Any) -> dict[str, Any]:

@@ -120,7 +120,8 @@ def dqn_callbacks(settings: TrainSettings, preset: Preset, folder: runs.RunFolde
     if preset.eval_every > 0:
         keep_best = KeepBestModel(make_env(settings.env_id, settings.env_kwargs),
                                   folder.file(algorithms.BEST_MODEL_FILE),
-                                  preset.eval_every_episodes, seed=settings.seed + BEST_MODEL_SEED_OFFSET)
+                                  preset.eval_every_episodes, seed=settings.seed + BEST_MODEL_SEED_OFFSET,
+                                  select_by=preset.select_by)
         callbacks.append(EveryNTimesteps(preset.eval_every, keep_best))
     return CallbackList(callbacks), keep_best
 
@@ -142,18 +143,20 @@ def final_evaluation(model: Any, settings: TrainSettings, episodes: int, summary
         eval_env.close()
 
 
-def pick_model(best: Any, last: Any, env: Any, episodes: int, seed: int) -> dict[str, Any]:
+def pick_model(best: Any, last: Any, env: Any, episodes: int, seed: int,
+               select_by: str = "mean_return") -> dict[str, Any]:
     """Play the best and the last model on the same ``episodes`` deterministic episodes from
-    ``seed`` and pick the one with the higher mean return (the best model on a tie): both
-    models' figures and ``kept`` ("best model" or "last model")."""
+    ``seed`` and pick the one with the higher figure ``select_by`` (the mean return or the
+    driving score; the best model on a tie): both models' figures and ``kept`` ("best model"
+    or "last model")."""
     figures = {name: evaluate(model, env, episodes, seed=seed).summary()
                for name, model in (("best_model", best), ("last_model", last))}
-    kept = "last model" if figures["last_model"]["mean_return"] > figures["best_model"]["mean_return"] else "best model"
-    return {"episodes": episodes, "seed": seed, **figures, "kept": kept}
+    kept = "last model" if figures["last_model"][select_by] > figures["best_model"][select_by] else "best model"
+    return {"episodes": episodes, "seed": seed, "select_by": select_by, **figures, "kept": kept}
 
 
 def choose_kept_model(model: Any, best_path: Path, best_step: int, settings: TrainSettings,
-                      episodes: int) -> dict[str, Any]:
+                      episodes: int, select_by: str = "mean_return") -> dict[str, Any]:
     """:func:`pick_model` between the best model (at ``best_path``, kept at ``best_step``) and
     the last one, on episodes seeded ``seed + CHOICE_SEED_OFFSET``; the last model replaces
     the best one at ``best_path`` where it plays better.
@@ -165,7 +168,7 @@ def choose_kept_model(model: Any, best_path: Path, best_step: int, settings: Tra
     env = make_env(settings.env_id, settings.env_kwargs)
     try:
         choice = pick_model(load_model(best_path, env=env, device=settings.device), model, env, episodes,
-                            settings.seed + CHOICE_SEED_OFFSET)
+                            settings.seed + CHOICE_SEED_OFFSET, select_by)
     finally:
         env.close()
     choice["best_model"]["timesteps"], choice["last_model"]["timesteps"] = best_step, int(model.num_timesteps)
@@ -252,7 +255,8 @@ def recorded_preset(config: dict[str, Any]) -> Preset:
                   choice_episodes=int(config.get("choice_episodes", 0)),
                   auxiliary=parse_auxiliary(config.get("auxiliary")),
                   train_env_kwargs=parse_train_env_kwargs(config.get("train_env_kwargs")),
-                  n_envs=int(config.get("n_envs") or 1))
+                  n_envs=int(config.get("n_envs") or 1),
+                  select_by=str(config.get("select_by") or "mean_return"))
 
 
 def check_train_env(settings: TrainSettings, train_env_kwargs: dict[str, Any], env: Any) -> None:
@@ -270,6 +274,17 @@ def check_train_env(settings: TrainSettings, train_env_kwargs: dict[str, Any], e
                              "space; the evaluations play the env without them, so give them as --env-kwargs instead")
     finally:
         train_env.close()
+
+
+def check_driving_score(env_id: str, env: Any) -> None:
+    """Refuse ``select_by: driving_score`` for an env whose steps do not report both
+    ``route_completion`` and ``collision`` in their info (one step of ``env`` tells)."""
+    env.reset(seed=0)
+    info = env.step(env.action_space.sample())[-1]
+    missing = [key for key in ("route_completion", "collision") if key not in info]
+    if missing:
+        raise UsageError(f"select_by: driving_score needs an env that reports route_completion and collision; "
+                         f"{env_id} does not report {' or '.join(missing)}: use select_by: mean_return")
 
 
 def plan_run(settings: TrainSettings, recorded: dict[str, Any] | None = None) -> RunPlan:
@@ -295,6 +310,8 @@ def plan_run(settings: TrainSettings, recorded: dict[str, Any] | None = None) ->
             probe = make_env(settings.env_id, settings.env_kwargs)
         if preset.train_env_kwargs:
             check_train_env(settings, preset.train_env_kwargs, probe)
+        if preset.select_by == "driving_score":
+            check_driving_score(settings.env_id, probe)
         if algo == "dqn":
             algorithms.check_dqn_values(preset.learner_kwargs)
             demonstrations = preset.demonstrations
@@ -335,6 +352,7 @@ def run_config(plan: RunPlan) -> dict[str, Any]:
         "eval_every": preset.eval_every,
         "eval_every_episodes": preset.eval_every_episodes,
         "choice_episodes": preset.choice_episodes,
+        "select_by": preset.select_by,
         "checkpoint_every": plan.checkpoint_every,
         "demonstrations": asdict(preset.demonstrations) if preset.demonstrations is not None else None,
         "auxiliary": preset.auxiliary.recorded() if preset.auxiliary is not None else None,
@@ -448,7 +466,7 @@ def save_and_evaluate(plan: RunPlan, model: Any, folder: runs.RunFolder, log: Ep
             if plan.preset.choice_episodes and not interrupted and best_step != last_step:
                 try:
                     choice = choose_kept_model(model, folder.file(algorithms.BEST_MODEL_FILE), best_step, settings,
-                                               plan.preset.choice_episodes)
+                                               plan.preset.choice_episodes, plan.preset.select_by)
                 except KeyboardInterrupt:
                     interrupted = summary["interrupted"] = True
                     print("\ninterrupted: model choice and evaluation skipped", file=sys.stderr)
@@ -621,7 +639,7 @@ def restore_best_model_keeper(keep_best: KeepBestModel, state: dict[str, Any], c
                               done_before: int) -> None:
     """The best model's figures so far, and the periodic evaluations' schedule, as they were."""
     kept = state.get("best_model") or {}
-    keep_best.best_return = kept.get("best_return", keep_best.best_return)
+    keep_best.best_score = kept.get("best_score", kept.get("best_return", keep_best.best_score))
     keep_best.best_step = kept.get("best_step")
     keep_best.history = list(kept.get("history", []))
     for callback in callbacks.callbacks:  # EveryNTimesteps fires at its next multiple, not at once

@@ -11,7 +11,11 @@
 #                  plays best_model.zip
 #   choice_episodes with eval_every: after the last step, play best_model.zip and the last
 #                  model on this many more episodes, apart from all others, and keep the one
-#                  with the higher mean return as best_model.zip (0: off)
+#                  with the higher select_by figure as best_model.zip (0: off)
+#   select_by      what eval_every and choice_episodes rank models by: mean_return (default)
+#                  or driving_score, CARLA's leaderboard score of envs that report route
+#                  completion and collisions (route completion times 0.6 for a collision with a
+#                  car, 0.5 with a walker, 0.65 with anything else)
 #   checkpoint_every  write a checkpoint (model, replay buffer, progress) every this many
 #                  steps, and at least every 10 minutes, for train.py --resume (0: time only)
 #   demonstrations a teacher drives first and DQN learns from its drives too (DQfD, Double-DQN
@@ -38,6 +42,7 @@ default:
   double_q: false
   eval_every: 0
   eval_every_episodes: 10
+  select_by: mean_return
   choice_episodes: 0
   checkpoint_every: 25000
   demonstrations: null
