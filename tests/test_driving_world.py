@@ -179,6 +179,7 @@ def test_next_connector_is_the_first_connector_lane_at_or_after_the_progress():
     assert route.next_connector(before_length - 0.5) == 1
     assert route.next_connector(before_length + 0.5 * connector.length) == 1  # on it
     assert route.next_connector(before_length + connector.length + 1.0) is None  # past it: no other
+    assert route.next_connector(0.0, lanes_ahead=2) == 1 and route.next_connector(0.0, lanes_ahead=1) is None
 
 
 # ---------------------------------------------------------------------- vehicle_front

@@ -12,7 +12,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_cv_rl.training.algorithms import save_sb3_model
 from sb3_cv_rl.training.episode_log import EpisodeLog
-from sb3_cv_rl.training.evaluation import evaluate
+from sb3_cv_rl.training.evaluation import DRIVING_FIGURES, evaluate
 
 
 class SaveProgress(BaseCallback):
@@ -85,9 +85,7 @@ class KeepBestModel(BaseCallback):
         if better:
             self.best_score, self.best_step = figures[self.select_by], self.num_timesteps
             save_sb3_model(self.model, self.path)
-        extras = [f"{label} {figures[key]:.2f}" for key, label in
-                  (("route_completion", "route"), ("collision_rate", "collisions"), ("driving_score", "driving score"))
-                  if key in figures]
+        extras = [f"{label} {figures[key]:.2f}" for key, label in DRIVING_FIGURES if key in figures]
         print(f"evaluation at {self.num_timesteps} steps: mean return {figures['mean_return']:.1f}"
               + "".join(f", {e}" for e in extras) + (" (best so far, saved)" if better else ""),
               file=sys.stderr, flush=True)

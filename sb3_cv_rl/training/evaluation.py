@@ -15,6 +15,10 @@ import numpy as np
 COLLISION_PENALTIES = {"walker": 0.50, "vehicle": 0.60}
 STATIC_COLLISION_PENALTY = 0.65
 
+#: The figures of a driving evaluation's summary beside the mean return, with their names in
+#: the printed lines.
+DRIVING_FIGURES = (("route_completion", "route"), ("collision_rate", "collisions"), ("driving_score", "driving score"))
+
 #: What the best-model keeping and the model choice may rank models by (preset key ``select_by``).
 SELECTION_FIGURES = ("mean_return", "driving_score")
 
@@ -75,8 +79,7 @@ def figures_text(summary: dict[str, Any]) -> str:
     """An evaluation's figures in words: ``mean return R ± S`` and, where the summary has them,
     success, route completion, collision rate and driving score."""
     parts = [f"mean return {summary['mean_return']:.3f} ± {summary['std_return']:.3f}"]
-    for key, label in (("success_rate", "success"), ("route_completion", "route"), ("collision_rate", "collisions"),
-                       ("driving_score", "driving score")):
+    for key, label in (("success_rate", "success"), *DRIVING_FIGURES):
         if summary.get(key) is not None:
             parts.append(f"{label} {summary[key]:.3f}")
     return ", ".join(parts)

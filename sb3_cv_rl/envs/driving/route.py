@@ -132,11 +132,13 @@ class Route:
         previous = self.lanes[position - 1] if position > 0 else -1
         return lane, min(max(lane_s, 0.0), self.network.lanes[lane].length), previous
 
-    def next_connector(self, s: float) -> int | None:
+    def next_connector(self, s: float, lanes_ahead: int | None = None) -> int | None:
         """Index in :attr:`lanes` of the first connector lane (an intersection's lane or a
-        corner) at or after route progress ``s``; None if the route has none left."""
-        lanes = self.network.lanes
-        for index in range(self.position_at(s), len(self.lanes)):
+        corner) at or after route progress ``s``, within ``lanes_ahead`` lanes counted from the
+        one at ``s`` (None: up to the route's end); None if there is none."""
+        lanes, position = self.network.lanes, self.position_at(s)
+        end = len(self.lanes) if lanes_ahead is None else min(position + lanes_ahead, len(self.lanes))
+        for index in range(position, end):
             if lanes[self.lanes[index]].is_connector:
                 return index
         return None

@@ -52,8 +52,8 @@ def next_intersection(world: Any) -> Intersection | None:
     """
     simulation, route, progress = world._simulation, world._route, world._progress
     network, traffic = simulation.network, simulation.traffic
-    index = route.next_connector(progress)
-    if index is None or index >= route.position_at(progress) + 3:
+    index = route.next_connector(progress, lanes_ahead=3)
+    if index is None:
         return None
     lane = route.lanes[index]
     conflicts, own_entry = network.conflicts[lane] | {lane}, network.connector_entries[lane]
