@@ -81,6 +81,10 @@ evaluation seeds for
               teacher-visible-cautious keeping the model of the best driving score (CARLA's
               leaderboard score: route completion times a collision's penalty) in the periodic
               evaluations and the final choice, instead of the best mean return (select_by)
+  teacher-visible-huber-20, teacher-visible-huber-20-crash-1000  teacher-visible with the
+              TD loss's Huber threshold at 20 instead of 1 (huber_delta): a large TD error, a
+              collision's, pulls harder than a small one; and the same with a collision
+              costing 1000 instead of 200 in training
 
 Every DQN agent is train.py's preset for the env with only the named change (the agents from
 state to aux-0.01 without the preset's teacher labels: multi is the preset before them), trained through
@@ -195,6 +199,13 @@ AGENTS["teacher-visible-cautious-crash-1000"] = ({}, {**AGENTS["teacher-visible-
 #: (CARLA's: route completion times a collision's penalty) instead of the best mean return.
 AGENTS["teacher-visible-score"] = ({}, {**AGENTS["teacher-visible"][1], "select_by": "driving_score"})
 AGENTS["teacher-visible-cautious-score"] = ({}, {**AGENTS["teacher-visible-cautious"][1], "select_by": "driving_score"})
+#: teacher-visible with the TD loss's Huber threshold at 20 instead of 1 (the squared error for
+#: every TD error the run sees), so a collision's large TD error pulls harder than a small one,
+#: and the same with a collision costing 1000 instead of 200 in training, a penalty that now
+#: reaches the learner.
+WIDE_HUBER = {"huber_delta": 20.0}
+AGENTS["teacher-visible-huber-20"] = ({}, {**AGENTS["teacher-visible"][1], **WIDE_HUBER})
+AGENTS["teacher-visible-huber-20-crash-1000"] = ({}, {**AGENTS["teacher-visible"][1], **WIDE_HUBER, **COSTLY_CRASH})
 DRIVERS = ["random", *TEACHERS, "cruise"]  # no training: random actions, the teachers, the lane keeper
 NAMES = [*DRIVERS, *AGENTS]
 

@@ -118,3 +118,29 @@ def test_learning_rate_schedules():
     assert learning_rate_schedule("linear:0.01:0.001")(0.0) == pytest.approx(0.001)
     with pytest.raises(UsageError, match="linear:START"):
         learning_rate_schedule("cosine:0.1")
+
+
+def test_huber_delta_is_recorded_reaches_the_learner_and_is_refused_for_plain_dqn(tmp_path):
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from sb3_cv_rl.training.algorithms import build_learner
+    from sb3_cv_rl.training.trainer import TrainSettings, plan_run, recorded_preset, run_config
+
+    plan = plan_run(TrainSettings(env_id="CartPole-v1", output=str(tmp_path),
+                                  hyperparams={"double_q": True, "huber_delta": 20}))
+    assert plan.preset.huber_delta == 20.0 and run_config(plan)["huber_delta"] == 20.0
+    assert recorded_preset(run_config(plan)).huber_delta == 20.0  # a resumed run keeps it
+    assert "huber_delta" not in plan.preset.learner_kwargs
+    model = build_learner("dqn", make_vec_env("CartPole-v1"), {}, 0, "cpu", None, double_q=True,
+                          huber_delta=plan.preset.huber_delta)
+    assert model.huber_delta == 20.0
+    assert plan_run(TrainSettings(env_id="CartPole-v1", output=str(tmp_path))).preset.huber_delta == 1.0
+    with pytest.raises(UsageError, match="huber_delta=3.0 sets the TD loss of sb3-cv-rl's DQN learners; SB3's own "
+                                         "DQN keeps 1: give double_q=true as well"):
+        plan_run(TrainSettings(env_id="CartPole-v1", output=str(tmp_path), hyperparams={"huber_delta": 3.0}))
+    with pytest.raises(UsageError, match="huber_delta must be a number > 0, got 0"):
+        plan_run(TrainSettings(env_id="CartPole-v1", output=str(tmp_path),
+                               hyperparams={"double_q": True, "huber_delta": 0}))
+    with pytest.raises(UsageError, match=r"huber_delta=3.0 needs double_q=true \(SB3's own DQN keeps 1\)"):
+        build_learner("dqn", make_vec_env("CartPole-v1"), {}, 0, "cpu", None, huber_delta=3.0)
+    assert not any(tmp_path.iterdir())  # nothing written

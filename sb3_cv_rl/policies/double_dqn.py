@@ -3,9 +3,17 @@
 DQN's target ``r + gamma * max_a Q_target(s', a)`` picks and evaluates the next action with
 the same network, which over-estimates; Double DQN picks it with the online network and
 evaluates it with the target network: ``r + gamma * Q_target(s', argmax_a Q(s', a))``.
+
+The TD loss is Huber's, as SB3's DQN has it, with a threshold ``huber_delta`` (SB3's is 1):
+a TD error within it is squared, one beyond it counts linearly, so its gradient is capped at
+``huber_delta``. With the cap at 1, every error beyond 1 pulls alike, however large: a
+collision costing five times as much moves the Q-values no more. A threshold above the
+largest errors makes the loss the squared error, whose gradient grows with the error.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 import torch as th
@@ -18,7 +26,18 @@ Batch = DictReplayBufferSamples | ReplayBufferSamples
 
 class DoubleDQN(DQN):
     """SB3's ``DQN`` (same arguments, same saved files: ``DQN.load`` reads them) whose targets
-    are Double DQN's."""
+    are Double DQN's.
+
+    :param huber_delta: the TD errors' Huber threshold, > 0 (default 1, as SB3's DQN), in the
+        Q-values' units: rewards as the learner sees them.
+    Every other argument is SB3 ``DQN``'s.
+    """
+
+    def __init__(self, *args: Any, huber_delta: float = 1.0, **kwargs: Any) -> None:
+        if isinstance(huber_delta, bool) or not isinstance(huber_delta, (int, float)) or not huber_delta > 0:
+            raise ValueError(f"huber_delta={huber_delta!r}: expected a number > 0")
+        self.huber_delta = float(huber_delta)
+        super().__init__(*args, **kwargs)
 
     def td_targets(self, batch: Batch) -> th.Tensor:
         """``r + gamma * Q_target(s', argmax_a Q(s', a))`` for a sampled batch, (N, 1)."""
@@ -29,9 +48,10 @@ class DoubleDQN(DQN):
             return batch.rewards + (1 - batch.dones) * discounts * next_values
 
     def td_loss(self, batch: Batch, q_values: th.Tensor) -> th.Tensor:
-        """Huber's loss on the TD errors of a sampled batch whose Q-values (N, n_actions) are
-        ``q_values``."""
-        return F.smooth_l1_loss(th.gather(q_values, dim=1, index=batch.actions.long()), self.td_targets(batch))
+        """Huber's loss (threshold ``huber_delta``) on the TD errors of a sampled batch whose
+        Q-values (N, n_actions) are ``q_values``."""
+        return F.huber_loss(th.gather(q_values, dim=1, index=batch.actions.long()), self.td_targets(batch),
+                            delta=self.huber_delta)
 
     def batch_loss(self, batch_size: int) -> th.Tensor:
         """The loss of one gradient step: Huber's on the TD errors of a sampled batch."""

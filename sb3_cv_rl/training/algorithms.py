@@ -235,7 +235,7 @@ def available_memory() -> int | None:
 
 def build_learner(
     algo: str, env: Any, learner_kwargs: dict[str, Any], seed: int, device: str, policy: str | None,
-    double_q: bool = False, demonstrations: Any = None, auxiliary: Any = None,
+    double_q: bool = False, demonstrations: Any = None, auxiliary: Any = None, huber_delta: float = 1.0,
 ) -> Any:
     """A fresh learner; a value the learner rejects becomes a :class:`UsageError`.
 
@@ -245,6 +245,8 @@ def build_learner(
     :param auxiliary: a preset's :class:`~sb3_cv_rl.training.auxiliary.Auxiliary`:
         :class:`~sb3_cv_rl.policies.AuxiliaryDQN` (Double-DQN targets), its buffer keeping the
         training env's labels.
+    :param huber_delta: the TD loss's Huber threshold of those three learners (plain SB3 DQN's
+        is 1; another value for it is a :class:`UsageError`).
     """
     try:
         if algo == "qlearning":
@@ -264,6 +266,10 @@ def build_learner(
             kwargs.update(auxiliary.learner_kwargs())
             kwargs["replay_buffer_kwargs"] = {**dict(kwargs.get("replay_buffer_kwargs") or {}),
                                               "label_key": auxiliary.info_key}
+        if learner is not DQN:
+            kwargs["huber_delta"] = huber_delta
+        elif huber_delta != 1.0:
+            raise ValueError(f"huber_delta={huber_delta} needs double_q=true (SB3's own DQN keeps 1)")
         return learner(policy_for(single, policy), env, seed=seed, device=device, verbose=0, **kwargs)
     except (TypeError, ValueError, AssertionError) as error:
         raise UsageError(f"cannot build {algo} with {learner_kwargs}: {error}") from error

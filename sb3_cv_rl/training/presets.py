@@ -15,7 +15,7 @@ from sb3_cv_rl.training.demonstrations import Demonstrations, parse_demonstratio
 from sb3_cv_rl.training.evaluation import SELECTION_FIGURES
 
 #: Keys of a preset that configure the run rather than the learner's constructor.
-RUN_KEYS = ("n_timesteps", "eval_episodes", "policy", "reward_scale", "double_q", "eval_every",
+RUN_KEYS = ("n_timesteps", "eval_episodes", "policy", "reward_scale", "double_q", "huber_delta", "eval_every",
             "eval_every_episodes", "choice_episodes", "checkpoint_every", "demonstrations", "auxiliary",
             "train_env_kwargs", "n_envs", "select_by")
 
@@ -52,6 +52,9 @@ class Preset:
     #: the figure that the best-model keeping and the model choice rank models by: the mean
     #: return, or the driving score of envs that report route completion and collisions
     select_by: str = "mean_return"
+    #: the TD loss's Huber threshold (:class:`~sb3_cv_rl.policies.DoubleDQN` and the learners
+    #: built on it; SB3's DQN has 1)
+    huber_delta: float = 1.0
 
 
 def preset_table(algo: str) -> dict[str, dict[str, Any]]:
@@ -124,6 +127,9 @@ def resolve_preset(
     double_q = settings.pop("double_q", False)
     if not isinstance(double_q, bool):
         raise UsageError(f"double_q must be true or false, got {double_q!r}")
+    huber_delta = settings.pop("huber_delta", 1.0)
+    if isinstance(huber_delta, bool) or not isinstance(huber_delta, (int, float)) or not huber_delta > 0:
+        raise UsageError(f"huber_delta must be a number > 0, got {huber_delta!r}")
     eval_every = settings.pop("eval_every", 0)
     eval_every_episodes = settings.pop("eval_every_episodes", 10)
     checkpoint_every = settings.pop("checkpoint_every", 0)
@@ -138,6 +144,9 @@ def resolve_preset(
     auxiliary = parse_auxiliary(settings.pop("auxiliary", None))
     if auxiliary is not None and demonstrations is not None:
         raise UsageError("auxiliary and demonstrations cannot be combined: set one of them to null")
+    if huber_delta != 1.0 and not (double_q or auxiliary or demonstrations):
+        raise UsageError(f"huber_delta={huber_delta} sets the TD loss of sb3-cv-rl's DQN learners; SB3's own DQN "
+                         "keeps 1: give double_q=true as well")
     for key, value in (("eval_every", eval_every), ("eval_every_episodes", eval_every_episodes),
                        ("checkpoint_every", checkpoint_every), ("choice_episodes", choice_episodes)):
         if not isinstance(value, int) or isinstance(value, bool) or value < 0:
@@ -145,7 +154,8 @@ def resolve_preset(
     return Preset(algo, env_id, int(n_timesteps), int(eval_episodes), policy, float(reward_scale), double_q,
                   eval_every, max(1, eval_every_episodes), settings, checkpoint_every=checkpoint_every,
                   env_kwargs=env_kwargs, demonstrations=demonstrations, choice_episodes=choice_episodes,
-                  auxiliary=auxiliary, train_env_kwargs=train_env_kwargs, n_envs=n_envs, select_by=select_by)
+                  auxiliary=auxiliary, train_env_kwargs=train_env_kwargs, n_envs=n_envs, select_by=select_by,
+                  huber_delta=float(huber_delta))
 
 
 def parse_train_env_kwargs(value: Any) -> dict[str, Any]:

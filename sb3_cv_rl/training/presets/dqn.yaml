@@ -6,6 +6,9 @@
 #   reward_scale   the learner sees reward * reward_scale (progress.csv and evaluation keep the
 #                  env's own rewards)
 #   double_q       Double-DQN targets (sb3_cv_rl.policies.DoubleDQN; saves load with DQN.load)
+#   huber_delta    the TD loss's Huber threshold, in the learner's reward units (default 1, as
+#                  SB3's DQN): a TD error beyond it pulls no harder than one at it; with
+#                  double_q, demonstrations or auxiliary only
 #   eval_every     every this many steps, play eval_every_episodes deterministic episodes and
 #                  keep the best model as best_model.zip (0: off); the final evaluation then
 #                  plays best_model.zip
@@ -40,6 +43,7 @@ default:
   policy: auto
   reward_scale: 1.0
   double_q: false
+  huber_delta: 1.0
   eval_every: 0
   eval_every_episodes: 10
   select_by: mean_return
