@@ -85,6 +85,8 @@ evaluation seeds for
               TD loss's Huber threshold at 20 instead of 1 (huber_delta): a large TD error, a
               collision's, pulls harder than a small one; and the same with a collision
               costing 1000 instead of 200 in training
+  teacher-visible-cautious-huber-20, teacher-visible-cautious-huber-20-crash-1000  the same
+              two with the cautious teacher's labels (teacher-visible-cautious)
 
 Every DQN agent is train.py's preset for the env with only the named change (the agents from
 state to aux-0.01 without the preset's teacher labels: multi is the preset before them), trained through
@@ -202,10 +204,13 @@ AGENTS["teacher-visible-cautious-score"] = ({}, {**AGENTS["teacher-visible-cauti
 #: teacher-visible with the TD loss's Huber threshold at 20 instead of 1 (the squared error for
 #: every TD error the run sees), so a collision's large TD error pulls harder than a small one,
 #: and the same with a collision costing 1000 instead of 200 in training, a penalty that now
-#: reaches the learner.
+#: reaches the learner; and both with the cautious teacher's labels.
 WIDE_HUBER = {"huber_delta": 20.0}
 AGENTS["teacher-visible-huber-20"] = ({}, {**AGENTS["teacher-visible"][1], **WIDE_HUBER})
 AGENTS["teacher-visible-huber-20-crash-1000"] = ({}, {**AGENTS["teacher-visible"][1], **WIDE_HUBER, **COSTLY_CRASH})
+AGENTS["teacher-visible-cautious-huber-20"] = ({}, {**AGENTS["teacher-visible-cautious"][1], **WIDE_HUBER})
+AGENTS["teacher-visible-cautious-huber-20-crash-1000"] = ({}, {**AGENTS["teacher-visible-cautious"][1], **WIDE_HUBER,
+                                                              **COSTLY_CRASH})
 DRIVERS = ["random", *TEACHERS, "cruise"]  # no training: random actions, the teachers, the lane keeper
 NAMES = [*DRIVERS, *AGENTS]
 
