@@ -19,7 +19,8 @@ evaluation seeds for
               brakes only for the car ahead in its lane (what the learned agents are seen doing)
   state       DQN on the state vector alone (observations=[state], MultiSensorExtractor's MLP)
   combined    DQN with SB3's stock CombinedExtractor (NatureCNN per image, state flattened)
-  multi       DQN with MultiSensorExtractor, concat (train.py's preset without its teacher's labels)
+  multi       DQN with MultiSensorExtractor, concat (train.py's preset without its teacher's labels,
+              with SB3's Huber threshold of 1)
   book-sum    DQN with the book's design: book CNNs, branches added (fusion="sum", 512 wide)
   stacked     multi on the last 3 frames of every key (frame_stack=3: motion, e.g. crossing cars)
   n-step      multi with 3-step returns (n_steps=3 in LeanDictReplayBuffer)
@@ -43,7 +44,7 @@ evaluation seeds for
               at training time only
   aux-0.1     aux with the cross-entropy at weight 0.1
   aux-0.01    aux at weight 0.01, where the TD loss (of rewards scaled by 0.01) is not outweighed
-  teacher-visible  train.py's preset: multi whose Q-values also learn to rank first, on every
+  teacher-visible  multi whose Q-values also learn to rank first, on every
               state its own drives visit, the action rules-visible would take there (AuxiliaryDQN
               with the teacher's action as the label, DQfD's large-margin loss 0.8 at weight 1; as
               in DAgger, the teacher labels the learner's states); the label is given at training
@@ -86,10 +87,12 @@ evaluation seeds for
               collision's, pulls harder than a small one; and the same with a collision
               costing 1000 instead of 200 in training
   teacher-visible-cautious-huber-20, teacher-visible-cautious-huber-20-crash-1000  the same
-              two with the cautious teacher's labels (teacher-visible-cautious)
+              two with the cautious teacher's labels (teacher-visible-cautious); the first is
+              train.py's preset
 
-Every DQN agent is train.py's preset for the env with only the named change (the agents from
-state to aux-0.01 without the preset's teacher labels: multi is the preset before them), trained through
+Every DQN agent is train.py's preset for the env with the named changes: the agents from state
+to aux-0.01 without the preset's teacher labels, and every agent with SB3's Huber threshold of 1
+(huber_delta: 1) unless it names another; trained through
 ``train()`` (run folders under --output), then evaluated on 20 episodes seeded 10,000 + seed.
 Every agent has the same env steps: a teacher's demonstration steps count among them.
 Each agent's figures are saved as ``<output>/results/<agent>-<steps>-s<seed>.json`` when it
@@ -211,6 +214,8 @@ AGENTS["teacher-visible-huber-20-crash-1000"] = ({}, {**AGENTS["teacher-visible"
 AGENTS["teacher-visible-cautious-huber-20"] = ({}, {**AGENTS["teacher-visible-cautious"][1], **WIDE_HUBER})
 AGENTS["teacher-visible-cautious-huber-20-crash-1000"] = ({}, {**AGENTS["teacher-visible-cautious"][1], **WIDE_HUBER,
                                                               **COSTLY_CRASH})
+#: The preset's threshold is 20; every agent that names no threshold keeps SB3's 1.
+AGENTS = {name: (env_kwargs, {"huber_delta": 1.0, **hyperparams}) for name, (env_kwargs, hyperparams) in AGENTS.items()}
 DRIVERS = ["random", *TEACHERS, "cruise"]  # no training: random actions, the teachers, the lane keeper
 NAMES = [*DRIVERS, *AGENTS]
 

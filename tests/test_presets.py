@@ -81,6 +81,16 @@ def test_select_by_is_recorded_and_refused_where_the_env_has_no_driving_score(tm
     assert not any(tmp_path.iterdir())  # nothing written
 
 
+def test_the_driving_preset_learns_the_cautious_teachers_labels_under_a_wide_huber_threshold(tmp_path):
+    from sb3_cv_rl.training.trainer import TrainSettings, plan_run, run_config
+
+    plan = plan_run(TrainSettings(env_id="sb3_cv_rl/Driving-v0", output=str(tmp_path)))
+    assert plan.preset.double_q and plan.preset.huber_delta == 20.0 and run_config(plan)["huber_delta"] == 20.0
+    assert plan.preset.auxiliary is not None
+    assert (plan.preset.auxiliary.label, plan.preset.auxiliary.weight) == ("rules-visible-cautious-action", 1.0)
+    assert not any(tmp_path.iterdir())  # planning writes nothing
+
+
 def test_parse_assignments_uses_yaml_types():
     parsed = parse_assignments(
         ["lr=1e-3", "n=5", "flag=true", "name=abc", "arch=[64, 64]", "kw={net_arch: [32]}", "x=1.5E2"], "--hyperparams"

@@ -93,14 +93,14 @@ CartPole-v1:
 # over 8 finished runs the kept model drove as well as the best one in 7 and better in 1).
 # gym-carla's reward is about 8 a step and -200 for a collision; reward_scale 0.01 keeps the
 # Q-values near 10 for Huber's loss. 24.6 KB a transition stored once (LeanDictReplayBuffer):
-# 100,000 transitions take 2.5 GB. Every training state is labelled with the action of the rules
-# driver that reacts only to the cars its images show, and DQfD's large margin (0.8) ranks that
-# action first on the Q-values (AuxiliaryDQN, the label at training time only): on seeds 0, 1, 2
-# route completion 0.855, 0.888, 0.785 with 0.25, 0.20, 0.45 collisions, where the same learner
-# without the labels gave 0.741 / 0.35, 0.679 / 0.45, 0.840 / 0.10 (benchmarks/driving_agent.py,
-# agents teacher-visible, multi). The cautious teacher's labels (rules-visible-cautious-action)
-# gave 0.827 / 0.30, 0.797 / 0.40, 0.917 / 0.15 on seeds 0, 1, 2 (agent teacher-visible-cautious):
-# a lower median.
+# 100,000 transitions take 2.5 GB. Every training state is labelled with the action of the cautious
+# rules driver that reacts only to the cars its images show (rules-visible-cautious-action), and
+# DQfD's large margin (0.8) ranks that action first on the Q-values (AuxiliaryDQN, the label at
+# training time only). The TD loss's Huber threshold is 20 instead of 1, so a collision's TD error,
+# and its size, reach the learner. On six sets of 20 evaluation episodes per seed, seeds 0, 1, 2:
+# route completion 0.872, 0.867, 0.831 with 30, 29, 36 collisions in 120 episodes, where the
+# rules-visible labels with SB3's threshold of 1 gave 0.858, 0.827, 0.825 with 35, 39, 37
+# (benchmarks/driving_agent.py, agents teacher-visible-cautious-huber-20, teacher-visible).
 sb3_cv_rl/Driving-v0:
   n_timesteps: 200000
   eval_episodes: 20
@@ -120,7 +120,8 @@ sb3_cv_rl/Driving-v0:
   target_update_interval: 2000
   exploration_fraction: 0.1
   exploration_final_eps: 0.02
-  auxiliary: {label: rules-visible-action, weight: 1.0}
+  huber_delta: 20
+  auxiliary: {label: rules-visible-cautious-action, weight: 1.0}
   policy_kwargs:
     features_extractor_class: MultiSensorExtractor
     features_extractor_kwargs:
