@@ -202,8 +202,8 @@ def evaluate_shipped(run_cli, name: str, *args: str) -> tuple[dict, str]:
 
 
 def test_the_shipped_driving_agent_loads_and_drives(run_cli):
-    figures, last_line = evaluate_shipped(run_cli, "sb3_cv_rl-Driving-v0", "--seed", "1")
-    # the first episode seeded 1 (the README's GIF): the whole route (a random agent drives about 3 %)
+    figures, last_line = evaluate_shipped(run_cli, "sb3_cv_rl-Driving-v0", "--seed", "2")
+    # the first episode seeded 2 (the README's GIF): the whole route (a random agent drives about 3 %)
     assert figures["route_completion"] > 0.5
     assert "route" in last_line
 

@@ -1,8 +1,8 @@
 env_id: sb3_cv_rl/Driving-v0
 algo: dqn
-timesteps: 200000
+timesteps: null
 seed: 0
-output: runs/driving_teacher/teacher-visible
+output: runs
 hyperparams:
   learning_rate: 0.0001
   buffer_size: 100000
@@ -23,7 +23,7 @@ hyperparams:
 env_kwargs: {}
 eval_episodes: 20
 n_envs: 1
-device: cpu
+device: auto
 progress: false
 checkpoint_every: 20000
 replay_checkpoint: true
@@ -33,19 +33,17 @@ total_timesteps: 200000
 policy: MultiInputPolicy
 reward_scale: 0.01
 double_q: true
+huber_delta: 20.0
 eval_every: 10000
 eval_every_episodes: 10
 choice_episodes: 20
+select_by: mean_return
 demonstrations: null
 auxiliary:
-  label: rules-visible-action
+  label: rules-visible-cautious-action
   weight: 1.0
-  margin: null
+train_env_kwargs: null
 torch_threads: 1
-hyperparams_overrides:
-  auxiliary:
-    label: rules-visible-action
-    weight: 1.0
+hyperparams_overrides: {}
 sb3_cv_rl_version: 0.1.0
-command: benchmarks/driving_agent.py --steps 200k --seeds 0 --agents teacher-visible
-  --output runs/driving_teacher --plot /tmp/teacher_0.png
+command: train.py --env sb3_cv_rl/Driving-v0 --no-progress
