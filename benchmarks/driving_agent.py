@@ -89,6 +89,11 @@ evaluation seeds for
   teacher-visible-cautious-huber-20, teacher-visible-cautious-huber-20-crash-1000  the same
               two with the cautious teacher's labels (teacher-visible-cautious); the first is
               train.py's preset
+  teacher-visible-cautious-huber-5  the preset with a Huber threshold of 5: a collision's
+              TD error pulls harder than a small one, the largest errors are capped
+  teacher-visible-cautious-huber-20-buffer-200k  the preset keeping all 200,000 transitions
+              in its replay buffer instead of the last 100,000 (buffer_size), so the labels'
+              loss keeps seeing the contested intersections of the first half
 
 Every DQN agent is train.py's preset for the env with the named changes: the agents from state
 to aux-0.01 without the preset's teacher labels, and every agent with SB3's Huber threshold of 1
@@ -214,6 +219,10 @@ AGENTS["teacher-visible-huber-20-crash-1000"] = ({}, {**AGENTS["teacher-visible"
 AGENTS["teacher-visible-cautious-huber-20"] = ({}, {**AGENTS["teacher-visible-cautious"][1], **WIDE_HUBER})
 AGENTS["teacher-visible-cautious-huber-20-crash-1000"] = ({}, {**AGENTS["teacher-visible-cautious"][1], **WIDE_HUBER,
                                                               **COSTLY_CRASH})
+#: The preset between SB3's threshold and its own, and the preset remembering every step.
+AGENTS["teacher-visible-cautious-huber-5"] = ({}, {**AGENTS["teacher-visible-cautious"][1], "huber_delta": 5.0})
+AGENTS["teacher-visible-cautious-huber-20-buffer-200k"] = ({}, {**AGENTS["teacher-visible-cautious-huber-20"][1],
+                                                               "buffer_size": 200_000})
 #: The preset's threshold is 20; every agent that names no threshold keeps SB3's 1.
 AGENTS = {name: (env_kwargs, {"huber_delta": 1.0, **hyperparams}) for name, (env_kwargs, hyperparams) in AGENTS.items()}
 DRIVERS = ["random", *TEACHERS, "cruise"]  # no training: random actions, the teachers, the lane keeper

@@ -42,6 +42,17 @@ _positive_int = _int_at_least(1)
 _non_negative_int = _int_at_least(0)
 
 
+def _probability(text: str) -> float:
+    """An argparse type: a number in [0, 1]."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = None
+    if value is None or not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a probability between 0 and 1, got {text!r}")
+    return value
+
+
 def _timesteps(text: str) -> int:
     """Positive integer; ``50k``, ``1e5`` and ``1_000_000`` are accepted too."""
     cleaned = text.strip().lower().replace("_", "")
@@ -99,7 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
     train = commands.add_parser("train", help="train an agent and write a run folder")
     add_train_arguments(train)
 
-    evaluate = commands.add_parser("evaluate", help="play deterministic episodes with a trained model")
+    evaluate = commands.add_parser("evaluate", help="play episodes with a trained model")
     evaluate.add_argument("model", metavar="RUN_DIR_OR_MODEL",
                           help="a run folder made by train.py (its best_model.zip where it has one, else "
                                "model.zip / qtable.npz), or a model file")
@@ -107,6 +118,10 @@ def build_parser() -> argparse.ArgumentParser:
                           help="episodes to play (default: the run's eval_episodes, or 10)")
     evaluate.add_argument("--seed", type=int, default=None, metavar="S",
                           help="seed of the first episode (default: the run's evaluation seed)")
+    evaluate.add_argument("--epsilon", type=_probability, default=0.0, metavar="E",
+                          help="at each step, a uniformly random action instead of the model's with "
+                               "probability E (default 0: the model's own actions; DQN papers evaluate "
+                               "Atari with 0.05)")
     evaluate.add_argument("--record", default=None, metavar="FILE.gif", help="write the first episode as a GIF")
     evaluate.add_argument("--fps", type=float, default=10.0, help="frames per second of the GIF (default 10)")
     evaluate.add_argument("--frame-step", type=_positive_int, default=1, metavar="N",
@@ -197,7 +212,7 @@ def _make_env_for(env_id: str, env_kwargs: dict, record: bool):
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    from sb3_cv_rl.training.evaluation import evaluate, figures_text
+    from sb3_cv_rl.training.evaluation import EpsilonGreedy, evaluate, figures_text
     from sb3_cv_rl.training.loading import load_learner, locate_model, read_run_config
     from sb3_cv_rl.training.trainer import EVAL_SEED_OFFSET
     from sb3_cv_rl.training.video import save_gif
@@ -216,15 +231,20 @@ def run_evaluate(args: argparse.Namespace) -> int:
     env = _make_env_for(env_id, env_kwargs, record=bool(args.record))
     algo, model = load_learner(model_path, env=env, trust_pickle=args.trust_pickle, device=args.device,
                                env_id=env_id)
+    if args.epsilon > 0:
+        model = EpsilonGreedy(model, env.action_space, args.epsilon, seed=seed)
     result = evaluate(model, env, episodes, seed=seed, record_episodes=1 if args.record else 0,
                       progress_bar=not args.no_progress and episodes >= 50)
     env.close()
     summary = {"env_id": env_id, "algo": algo, "model": str(model_path), "seed": seed, **result.summary()}
+    if args.epsilon > 0:
+        summary["epsilon"] = args.epsilon
     if args.record:
         summary["recorded"] = str(save_gif(result.frames[::args.frame_step], args.record, fps=args.fps))
     print(json.dumps(summary, indent=2))
     gif = f" | GIF: {summary['recorded']}" if args.record else ""
-    print(f"{env_id} {algo}: {figures_text(summary)} over {result.episodes} episodes{gif}")
+    random_actions = f", random actions with probability {args.epsilon}" if args.epsilon > 0 else ""
+    print(f"{env_id} {algo}: {figures_text(summary)} over {result.episodes} episodes{random_actions}{gif}")
     return 0
 
 

@@ -105,6 +105,11 @@ def test_evaluate_record_needs_gif_name(capsys, tmp_path):
     check_usage_error(capsys, tmp_path, ["evaluate", str(run_dir), "--record", "x.mp4"], "ending in .gif")
 
 
+@pytest.mark.parametrize("value", ["1.5", "-0.1", "often"])
+def test_evaluate_epsilon_outside_zero_and_one(capsys, tmp_path, value):
+    check_usage_error(capsys, tmp_path, ["evaluate", str(tmp_path), "--epsilon", value], "between 0 and 1", value)
+
+
 def test_subprocess_error_has_no_traceback(run_cli):
     result = run_cli("--env", "NoSuchEnv-v0", script="train.py")
     assert result.returncode == 2

@@ -52,6 +52,13 @@ def test_train_tabular_then_evaluate_and_record(run_cli, tmp_path):
     with Image.open(gif) as image:
         assert image.n_frames == 7  # reset frame + 6 moves of the shortest path
 
+    result = run_cli("evaluate", str(run_dir), "--episodes", "20", "--epsilon", "1", "--no-progress")
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.strip().splitlines()
+    assert lines[-1].endswith("over 20 episodes, random actions with probability 1.0")
+    figures = json.loads("\n".join(lines[:-1]))
+    assert figures["epsilon"] == 1.0 and figures["success_rate"] < 1.0  # random walks rarely reach the goal
+
 
 def test_train_dqn_on_vectors_and_plain_sb3_load(run_cli, tmp_path):
     result = run_cli("train", "--env", "CartPole-v1", "--timesteps", "600", "--output", "out", "--no-progress",

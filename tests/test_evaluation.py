@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from gymnasium import spaces
 
-from sb3_cv_rl.training.evaluation import RandomAgent, driving_score, evaluate, figures_text
+from sb3_cv_rl.training.evaluation import EpsilonGreedy, RandomAgent, driving_score, evaluate, figures_text
 
 
 class ScriptedEnds(gym.Env):
@@ -73,3 +73,42 @@ def test_figures_text_names_the_figures_the_summary_has():
         == "mean return 2.000 ± 0.500, route 0.250, collisions 0.100"
     assert figures_text({"mean_return": 2.0, "std_return": 0.5, "driving_score": 0.75}) \
         == "mean return 2.000 ± 0.500, driving score 0.750"
+
+
+class AlwaysZero:
+    """A model that always takes action 0, and says whether it was asked deterministically."""
+
+    def __init__(self) -> None:
+        self.asked: list[bool] = []
+
+    def predict(self, observation: Any, deterministic: bool = True) -> tuple[int, None]:
+        self.asked.append(deterministic)
+        return 0, None
+
+
+def epsilon_actions(epsilon: float, seed: int | None, steps: int = 2000) -> np.ndarray:
+    agent = EpsilonGreedy(AlwaysZero(), spaces.Discrete(9), epsilon, seed=seed)
+    return np.array([int(agent.predict(None)[0]) for _ in range(steps)])
+
+
+def test_epsilon_greedy_takes_a_random_action_with_probability_epsilon():
+    assert not epsilon_actions(0.0, seed=0).any()
+    model = AlwaysZero()
+    EpsilonGreedy(model, spaces.Discrete(9), 0.0).predict(None, deterministic=False)
+    assert model.asked == [False]
+    # a random action is 0 one time in 9: the model's action stands in 1 - 8/9 * epsilon of the steps
+    for epsilon in (0.25, 1.0):
+        actions = epsilon_actions(epsilon, seed=1, steps=4000)
+        assert np.mean(actions != 0) == pytest.approx(8 / 9 * epsilon, abs=0.03)
+        assert set(actions[actions != 0]) == set(range(1, 9))
+
+
+def test_a_seeded_epsilon_greedy_evaluation_repeats_and_seeds_differ():
+    np.testing.assert_array_equal(epsilon_actions(0.5, seed=3), epsilon_actions(0.5, seed=3))
+    assert (epsilon_actions(0.5, seed=3) != epsilon_actions(0.5, seed=4)).any()
+
+
+@pytest.mark.parametrize("epsilon", [-0.1, 1.5])
+def test_an_epsilon_outside_zero_and_one_is_refused(epsilon):
+    with pytest.raises(ValueError, match="epsilon must lie in"):
+        EpsilonGreedy(AlwaysZero(), spaces.Discrete(9), epsilon)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any
@@ -94,6 +95,29 @@ class RandomAgent:
 
     def predict(self, observation: Any, deterministic: bool = True) -> tuple[Any, None]:
         return self.action_space.sample(), None
+
+
+class EpsilonGreedy:
+    """SB3's ``predict`` of ``model``, with a uniformly random action (``action_space.sample()``)
+    in place of the model's at each step with probability ``epsilon``: the ε-greedy evaluation of
+    the DQN papers (ε = 0.05 on Atari), and the drives a DQN learner makes at its final ε.
+
+    :param seed: seeds the coin and the random actions, so that a seeded evaluation repeats.
+    :raises ValueError: ``epsilon`` outside [0, 1].
+    """
+
+    def __init__(self, model: Any, action_space: gym.Space, epsilon: float, seed: int | None = None) -> None:
+        if not 0.0 <= epsilon <= 1.0:
+            raise ValueError(f"epsilon must lie in [0, 1], got {epsilon}")
+        self.model, self.epsilon = model, epsilon
+        self.random = RandomAgent(copy.deepcopy(action_space))
+        self.random.action_space.seed(seed)
+        self.coin = np.random.default_rng(seed)
+
+    def predict(self, observation: Any, deterministic: bool = True) -> tuple[Any, Any]:
+        if self.coin.random() < self.epsilon:
+            return self.random.predict(observation)
+        return self.model.predict(observation, deterministic=deterministic)
 
 
 def grid_map(env: gym.Env) -> np.ndarray | None:
