@@ -94,6 +94,10 @@ evaluation seeds for
   teacher-visible-cautious-huber-20-buffer-200k  the preset keeping all 200,000 transitions
               in its replay buffer instead of the last 100,000 (buffer_size), so the labels'
               loss keeps seeing the contested intersections of the first half
+  teacher-visible-cautious-huber-20-eps-0, teacher-visible-cautious-huber-20-eps-0.05  the
+              preset exploring down to a final ε of 0 and of 0.05 instead of 0.02
+              (exploration_final_eps): training drives as the greedy evaluations drive, and
+              drives with more of the random actions that throw the preset's agent off
 
 Every DQN agent is train.py's preset for the env with the named changes: the agents from state
 to aux-0.01 without the preset's teacher labels, and every agent with SB3's Huber threshold of 1
@@ -223,6 +227,9 @@ AGENTS["teacher-visible-cautious-huber-20-crash-1000"] = ({}, {**AGENTS["teacher
 AGENTS["teacher-visible-cautious-huber-5"] = ({}, {**AGENTS["teacher-visible-cautious"][1], "huber_delta": 5.0})
 AGENTS["teacher-visible-cautious-huber-20-buffer-200k"] = ({}, {**AGENTS["teacher-visible-cautious-huber-20"][1],
                                                                "buffer_size": 200_000})
+for final_eps in (0, 0.05):
+    AGENTS[f"teacher-visible-cautious-huber-20-eps-{final_eps}"] = (
+        {}, {**AGENTS["teacher-visible-cautious-huber-20"][1], "exploration_final_eps": float(final_eps)})
 #: The preset's threshold is 20; every agent that names no threshold keeps SB3's 1.
 AGENTS = {name: (env_kwargs, {"huber_delta": 1.0, **hyperparams}) for name, (env_kwargs, hyperparams) in AGENTS.items()}
 DRIVERS = ["random", *TEACHERS, "cruise"]  # no training: random actions, the teachers, the lane keeper
