@@ -98,6 +98,9 @@ evaluation seeds for
               preset exploring down to a final ε of 0 and of 0.05 instead of 0.02
               (exploration_final_eps): training drives as the greedy evaluations drive, and
               drives with more of the random actions that throw the preset's agent off
+  teacher-visible-cautious-huber-20-w3, teacher-visible-cautious-huber-20-margin-2  the preset
+              with the labels' loss at weight 3 instead of 1, and with a large margin of 2
+              instead of 0.8 (auxiliary: weight, margin)
 
 Every DQN agent is train.py's preset for the env with the named changes: the agents from state
 to aux-0.01 without the preset's teacher labels, and every agent with SB3's Huber threshold of 1
@@ -230,6 +233,11 @@ AGENTS["teacher-visible-cautious-huber-20-buffer-200k"] = ({}, {**AGENTS["teache
 for final_eps in (0, 0.05):
     AGENTS[f"teacher-visible-cautious-huber-20-eps-{final_eps}"] = (
         {}, {**AGENTS["teacher-visible-cautious-huber-20"][1], "exploration_final_eps": float(final_eps)})
+CAUTIOUS_LABELS = AGENTS["teacher-visible-cautious"][1]["auxiliary"]
+AGENTS["teacher-visible-cautious-huber-20-w3"] = ({}, {**AGENTS["teacher-visible-cautious-huber-20"][1],
+                                                      "auxiliary": {**CAUTIOUS_LABELS, "weight": 3.0}})
+AGENTS["teacher-visible-cautious-huber-20-margin-2"] = ({}, {**AGENTS["teacher-visible-cautious-huber-20"][1],
+                                                            "auxiliary": {**CAUTIOUS_LABELS, "margin": 2.0}})
 #: The preset's threshold is 20; every agent that names no threshold keeps SB3's 1.
 AGENTS = {name: (env_kwargs, {"huber_delta": 1.0, **hyperparams}) for name, (env_kwargs, hyperparams) in AGENTS.items()}
 DRIVERS = ["random", *TEACHERS, "cruise"]  # no training: random actions, the teachers, the lane keeper
