@@ -129,6 +129,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import yaml
 from timing import Parser
 
 from sb3_cv_rl.cli import _timesteps
@@ -238,6 +239,17 @@ AGENTS["teacher-visible-cautious-huber-20-w3"] = ({}, {**AGENTS["teacher-visible
                                                       "auxiliary": {**CAUTIOUS_LABELS, "weight": 3.0}})
 AGENTS["teacher-visible-cautious-huber-20-margin-2"] = ({}, {**AGENTS["teacher-visible-cautious-huber-20"][1],
                                                             "auxiliary": {**CAUTIOUS_LABELS, "margin": 2.0}})
+#: The preset deciding every 2 or 4 steps of dt instead of every one (the env's action_repeat):
+#: holding an action for 0.1 s changes a Q-value little, so braking's gain over going is small
+#: beside the Q-function's errors; over 0.2 or 0.4 s it grows. The same 200,000 steps of dt
+#: (run_agent divides --steps by the repeat), the same gradient steps (train_freq) and the
+#: preset's schedules in seconds of driving (learning starts, target updates, the buffer's
+#: span, evaluations).
+for repeat in (2, 4):
+    AGENTS[f"teacher-visible-cautious-huber-20-repeat-{repeat}"] = ({"action_repeat": repeat}, {
+        **AGENTS["teacher-visible-cautious-huber-20"][1], "train_freq": 4 // repeat,
+        "learning_starts": 5_000 // repeat, "target_update_interval": 2_000 // repeat,
+        "buffer_size": 100_000 // repeat, "eval_every": 10_000 // repeat, "checkpoint_every": 20_000 // repeat})
 #: The preset's threshold is 20; every agent that names no threshold keeps SB3's 1.
 AGENTS = {name: (env_kwargs, {"huber_delta": 1.0, **hyperparams}) for name, (env_kwargs, hyperparams) in AGENTS.items()}
 DRIVERS = ["random", *TEACHERS, "cruise"]  # no training: random actions, the teachers, the lane keeper
@@ -257,17 +269,24 @@ def run_agent(name: str, seed: int, steps: int, output: Path) -> dict[str, Any]:
         return {**result.summary(), "wall_time_s": None, "total_timesteps": 0, "run_dir": None}
     env_kwargs, hyperparams = AGENTS[name]
     demo_steps = hyperparams.get("demonstrations", {}).get("steps", 0)
-    summary = train(TrainSettings(env_id=ENV_ID, seed=seed, timesteps=steps - demo_steps, eval_episodes=EVAL_EPISODES,
+    repeat = env_kwargs.get("action_repeat", 1)  # every agent drives the same time: steps of dt
+    summary = train(TrainSettings(env_id=ENV_ID, seed=seed, timesteps=(steps - demo_steps) // repeat,
+                                  eval_episodes=EVAL_EPISODES,
                                   output=str(output / name), env_kwargs=env_kwargs, hyperparams=hyperparams,
                                   device="cpu", progress=False))
     return summary
 
 
 def read_progress(run_dir: str) -> dict[str, np.ndarray]:
+    """A run's training episodes, their timesteps in steps of dt (the env's steps times its action_repeat)."""
     with open(Path(run_dir) / "progress.csv") as handle:
         rows = list(csv.DictReader(handle))
-    return {key: np.array([float(row[key]) for row in rows]) for key in ("timesteps", "return", "route_completion",
-                                                                        "collision")}
+    config = yaml.safe_load((Path(run_dir) / "config.yaml").read_text())
+    repeat = (config.get("env_kwargs") or {}).get("action_repeat", 1)
+    progress = {key: np.array([float(row[key]) for row in rows]) for key in ("timesteps", "return",
+                                                                            "route_completion", "collision")}
+    progress["timesteps"] *= repeat
+    return progress
 
 
 def plot(curves: dict[str, list[dict[str, np.ndarray]]], path: Path, steps: int) -> None:

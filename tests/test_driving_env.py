@@ -199,6 +199,50 @@ def test_truncated_at_max_time_episode_not_terminated():
     assert flags[4] == (False, True)
 
 
+def test_action_repeat_holds_the_action_and_sums_the_rewards():
+    """One step at action_repeat=3 drives as three steps of the same action, with traffic: the
+    same observation after them, their rewards and reward terms summed."""
+    held = DrivingEnv(action_repeat=3)
+    single = DrivingEnv()
+    held_obs, _ = held.reset(seed=4)
+    single.reset(seed=4)
+    for action in [7, 7, 8, 4, 6]:
+        held_obs, reward, terminated, truncated, info = held.step(action)
+        steps = [single.step(action) for _ in range(3)]
+        obs = steps[-1][0]
+        for key in obs:
+            np.testing.assert_array_equal(held_obs[key], obs[key])
+        assert reward == pytest.approx(sum(step[1] for step in steps))
+        for term, value in info["rewards"].items():
+            assert value == pytest.approx(sum(step[4]["rewards"][term] for step in steps))
+        assert info["distance"] == steps[-1][4]["distance"] and not (terminated or truncated)
+    assert info["speed"] > 1.0  # the car moved: the steps were tested on a drive
+    assert held.metadata["render_fps"] == 3  # one frame a step: 0.3 s
+
+
+def test_action_repeat_stops_at_the_episode_end_and_keeps_the_time_limit_in_dt():
+    env = DrivingEnv(observations=("state",), number_of_vehicles=0, max_time_episode=5, action_repeat=2)
+    env.reset(seed=0)
+    flags = [env.step(1)[2:4] for _ in range(3)]  # 2 + 2 + 1 steps of dt
+    assert flags == [(False, False), (False, False), (False, True)]
+    assert env._steps == 5
+    # the route's end ends the repeat at the step of dt that reaches it, as single steps end there
+    single, held = (DrivingEnv(observations=("state",), number_of_vehicles=0, task_mode="fixed", route_length=12.0,
+                               action_repeat=k) for k in (1, 20))
+    single.reset(seed=0)
+    held.reset(seed=0)
+    steps = 0
+    while not single.step(7)[2]:
+        steps += 1
+    held_steps, terminated = 0, False
+    while not terminated and held_steps < 10:
+        _, _, terminated, _, info = held.step(7)
+        held_steps += 1
+    assert info["is_success"] and (steps + 1) % 20 and held_steps == (steps + 1) // 20 + 1
+    assert held._steps == single._steps == steps + 1
+    assert info["distance"] == single._info()["distance"]
+
+
 def test_route_end_terminates_with_success():
     env = DrivingEnv(observations=("state",), number_of_vehicles=0, task_mode="fixed", route_length=12.0)
     env.reset(seed=0)

@@ -114,6 +114,7 @@ class DrivingConfig:
     max_speed: float = 30.0  # [m/s] the ego's speed limit (no reverse)
     max_steer_angle: float = 1.22  # [rad] wheel angle at steering command 1 (70 deg, as CARLA's)
     physics_substeps: int = 2  # pymunk steps (and bicycle-model integration steps) per step
+    action_repeat: int = 1  # steps of dt each action is held for, rewards summed; one observation after the last
     traffic_speed: float = 8.0  # [m/s] mean desired speed of traffic cars
     camera_fov: float = 110.0  # [deg] horizontal field of view of the dashcam
     lidar_rays: int = 360  # rays of the LIDAR image
@@ -237,6 +238,7 @@ class DrivingConfig:
         _check(self, "max_steer_angle", _positive(self.max_steer_angle) and self.max_steer_angle < math.pi / 2,
                "a number in (0, pi/2) radians")
         _check(self, "physics_substeps", integer(self.physics_substeps, 1, 20), "an int in [1, 20]")
+        _check(self, "action_repeat", integer(self.action_repeat, 1, 20), "an int in [1, 20]")
         _check(self, "traffic_speed", _positive(self.traffic_speed) and self.traffic_speed <= 20,
                "a number in (0, 20] m/s")
         _check(self, "camera_fov", _positive(self.camera_fov) and self.camera_fov < 170, "a number in (0, 170) degrees")

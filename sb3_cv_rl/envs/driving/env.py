@@ -43,7 +43,10 @@ class DrivingEnv(gym.Env):
     ``discrete_steer[i % n_steer]``. The book's values ``[-1, 0, 1]`` x ``[-0.3, 0, 0.3]`` give 9.
     ``discrete=False``: ``Box(-1, 1, (2,), float32)``, [acceleration, steering] scaled linearly
     to ``continuous_accel_range`` and ``continuous_steer_range``. A steering command of 1 is a
-    wheel angle of ``max_steer_angle`` (1.22 rad); the car does not reverse.
+    wheel angle of ``max_steer_angle`` (1.22 rad); the car does not reverse. ``action_repeat=k``
+    (default 1) holds every action for k steps of ``dt`` (fewer where the episode ends first):
+    the step's reward and ``info["rewards"]`` sum theirs, and the sensors observe once, after
+    the last, so a step costs one observation for k steps of driving.
 
     ## Observation Space
     A ``Dict`` holding the keys named in ``observations`` (default camera, lidar, state); images
@@ -87,7 +90,7 @@ class DrivingEnv(gym.Env):
     ## Episode End
     Terminated: a collision with a car, walker, kerb or building; ``|lateral_distance|`` beyond
     ``out_lane_thres`` (2 m); the end of the route reached (``is_success``). Truncated: after
-    ``max_time_episode`` (1000) steps, which is also the registered ``max_episode_steps`` (pass
+    ``max_time_episode`` (1000) steps of ``dt``, which is also the registered ``max_episode_steps`` (pass
     ``max_episode_steps`` to ``gym.make`` as well to go beyond it).
 
     ## Information
@@ -124,7 +127,7 @@ class DrivingEnv(gym.Env):
                              f"{self.metadata['render_modes']} or None")
         self.config = config = DrivingConfig.from_params(params, **kwargs)
         self.render_mode = render_mode
-        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / config.dt))}
+        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / (config.dt * config.action_repeat)))}
         self.sensors: dict[str, Sensor] = {name: SENSORS[name](config) for name in config.observations}
         self.observation_space: spaces.Space = spaces.Dict({name: s.space() for name, s in self.sensors.items()})
         self._stack = FrameStack(self.observation_space, config.frame_stack)
@@ -185,14 +188,22 @@ class DrivingEnv(gym.Env):
         return observation, info
 
     def step(self, action: Any) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        """Hold ``action`` for ``action_repeat`` steps of ``dt`` (fewer where the episode ends
+        first), summing their rewards and reward terms, then observe."""
         acceleration, steer = self._decode(action)
-        hit = self._simulation.step(acceleration, steer, self._route.lane_at(self._progress), self.np_random)
-        self._collision = hit if hit is not None else False
-        self._steps += 1
-        self._measure_lane()
-        reward, rewards = self._reward(steer)
-        terminated = self._is_terminated()
-        truncated = not terminated and self._is_truncated()
+        reward, rewards = 0.0, {}
+        for _ in range(self.config.action_repeat):
+            hit = self._simulation.step(acceleration, steer, self._route.lane_at(self._progress), self.np_random)
+            self._collision = hit if hit is not None else False
+            self._steps += 1
+            self._measure_lane()
+            step_reward, step_rewards = self._reward(steer)
+            reward += step_reward
+            rewards = {term: rewards.get(term, 0.0) + value for term, value in step_rewards.items()}
+            terminated = self._is_terminated()
+            truncated = not terminated and self._is_truncated()
+            if terminated or truncated:
+                break
         observation = self._observe()
         observation = self._stack.add(observation)
         info = self._info()
