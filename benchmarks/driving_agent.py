@@ -250,6 +250,11 @@ for repeat in (2, 4):
         **AGENTS["teacher-visible-cautious-huber-20"][1], "train_freq": 4 // repeat,
         "learning_starts": 5_000 // repeat, "target_update_interval": 2_000 // repeat,
         "buffer_size": 100_000 // repeat, "eval_every": 10_000 // repeat, "checkpoint_every": 20_000 // repeat})
+#: The preset with advantage learning (Bellemare et al. 2016): every action's TD target less 0.9
+#: times its gap to the best one, which widens the gaps between actions whose values differ
+#: little, such as braking and holding the speed for one step, at the env's own 0.1 s steps.
+AGENTS["teacher-visible-cautious-huber-20-al-0.9"] = ({}, {**AGENTS["teacher-visible-cautious-huber-20"][1],
+                                                          "advantage_learning": 0.9})
 #: The preset's threshold is 20; every agent that names no threshold keeps SB3's 1.
 AGENTS = {name: (env_kwargs, {"huber_delta": 1.0, **hyperparams}) for name, (env_kwargs, hyperparams) in AGENTS.items()}
 DRIVERS = ["random", *TEACHERS, "cruise"]  # no training: random actions, the teachers, the lane keeper

@@ -32,6 +32,23 @@ def test_targets_value_the_online_networks_choice_with_the_target_network(tmp_pa
     assert (loaded.predict(obs, deterministic=True)[0] == model.predict(obs, deterministic=True)[0]).all()
 
 
+def test_advantage_learning_lowers_each_target_by_alpha_times_its_actions_gap():
+    model = DoubleDQN("MlpPolicy", "CartPole-v1", learning_starts=50, buffer_size=500, batch_size=64,
+                      train_freq=1, seed=0, advantage_learning=0.5, policy_kwargs=dict(net_arch=[16]))
+    model.learn(200)
+    batch = model.replay_buffer.sample(64)
+    values = model.q_net_target(batch.observations).detach()
+    gaps = values.max(dim=1, keepdim=True).values - torch.gather(values, 1, batch.actions.long())
+    got = model.td_targets(batch)
+    model.advantage_learning = 0.0
+    plain = model.td_targets(batch)
+    torch.testing.assert_close(got, plain - 0.5 * gaps)
+    assert (gaps > 1e-4).any() and (gaps == 0).any()  # greedy rows keep their target, the others fall
+    for bad in (1.0, -0.1, True, "0.9"):
+        with pytest.raises(ValueError, match=r"advantage_learning=.*: expected a number in \[0, 1\)"):
+            DoubleDQN("MlpPolicy", "CartPole-v1", advantage_learning=bad)
+
+
 def test_huber_delta_sets_how_hard_a_large_td_error_pulls():
     """With SB3's threshold of 1, a TD error of 10 and one of 18 give the same gradient (a
     collision's penalty at 200 or 1000 after reward_scale 0.01); with 20 both are squared."""

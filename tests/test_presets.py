@@ -154,3 +154,28 @@ def test_huber_delta_is_recorded_reaches_the_learner_and_is_refused_for_plain_dq
     with pytest.raises(UsageError, match=r"huber_delta=3.0 needs double_q=true \(SB3's own DQN keeps 1\)"):
         build_learner("dqn", make_vec_env("CartPole-v1"), {}, 0, "cpu", None, huber_delta=3.0)
     assert not any(tmp_path.iterdir())  # nothing written
+
+
+def test_advantage_learning_is_recorded_reaches_the_learner_and_is_refused_for_plain_dqn(tmp_path):
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from sb3_cv_rl.training.algorithms import build_learner
+    from sb3_cv_rl.training.trainer import TrainSettings, plan_run, recorded_preset, run_config
+
+    plan = plan_run(TrainSettings(env_id="CartPole-v1", output=str(tmp_path),
+                                  hyperparams={"double_q": True, "advantage_learning": 0.9}))
+    assert plan.preset.advantage_learning == 0.9 and run_config(plan)["advantage_learning"] == 0.9
+    assert recorded_preset(run_config(plan)).advantage_learning == 0.9  # a resumed run keeps it
+    model = build_learner("dqn", make_vec_env("CartPole-v1"), {}, 0, "cpu", None, double_q=True,
+                          advantage_learning=plan.preset.advantage_learning)
+    assert model.advantage_learning == 0.9
+    assert plan_run(TrainSettings(env_id="CartPole-v1", output=str(tmp_path))).preset.advantage_learning == 0.0
+    with pytest.raises(UsageError, match="advantage_learning=0.5 sets the TD targets of sb3-cv-rl's DQN learners; "
+                                         "SB3's own DQN has none: give double_q=true as well"):
+        plan_run(TrainSettings(env_id="CartPole-v1", output=str(tmp_path), hyperparams={"advantage_learning": 0.5}))
+    with pytest.raises(UsageError, match=r"advantage_learning must be a number in \[0, 1\), got 1"):
+        plan_run(TrainSettings(env_id="CartPole-v1", output=str(tmp_path),
+                               hyperparams={"double_q": True, "advantage_learning": 1}))
+    with pytest.raises(UsageError, match=r"advantage_learning=0.5 needs double_q=true \(SB3's own DQN has none\)"):
+        build_learner("dqn", make_vec_env("CartPole-v1"), {}, 0, "cpu", None, advantage_learning=0.5)
+    assert not any(tmp_path.iterdir())  # nothing written

@@ -68,7 +68,7 @@ class AuxiliaryDQN(DoubleDQN):
     :param teacher_drives: the probability, at the start, that a training episode is driven by
         the teacher whose actions the labels are; it falls linearly to 0 at half the steps
         (``"large_margin"`` only; default 0: the learner drives every episode).
-    Every other argument is :class:`DoubleDQN`'s (SB3 ``DQN``'s and ``huber_delta``).
+    Every other argument is :class:`DoubleDQN`'s (SB3 ``DQN``'s, ``huber_delta`` and ``advantage_learning``).
     """
 
     def __init__(self, *args: Any, aux_classes: int = 3, aux_weight: float = 1.0, aux_loss: str = "cross_entropy",

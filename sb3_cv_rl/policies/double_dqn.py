@@ -9,6 +9,13 @@ a TD error within it is squared, one beyond it counts linearly, so its gradient 
 ``huber_delta``. With the cap at 1, every error beyond 1 pulls alike, however large: a
 collision costing five times as much moves the Q-values no more. A threshold above the
 largest errors makes the loss the squared error, whose gradient grows with the error.
+
+``advantage_learning=alpha`` (Bellemare et al. 2016, "Increasing the Action Gap") lowers the
+target of every action by ``alpha`` times its gap to the best one, on the target network:
+``y - alpha * (max_b Q_target(s, b) - Q_target(s, a))``. The greedy action keeps its target
+and the others fall away from it, so the ranking of two actions whose values differ little,
+e.g. braking and holding the speed for one step of 0.1 s, stands out of the Q-function's
+errors. The greedy policy of the operator's fixed point is the optimal one.
 """
 
 from __future__ import annotations
@@ -30,22 +37,34 @@ class DoubleDQN(DQN):
 
     :param huber_delta: the TD errors' Huber threshold, > 0 (default 1, as SB3's DQN), in the
         Q-values' units: rewards as the learner sees them.
+    :param advantage_learning: the advantage-learning ``alpha``, in [0, 1) (default 0: the
+        Double DQN target as it is).
     Every other argument is SB3 ``DQN``'s.
     """
 
-    def __init__(self, *args: Any, huber_delta: float = 1.0, **kwargs: Any) -> None:
+    def __init__(self, *args: Any, huber_delta: float = 1.0, advantage_learning: float = 0.0, **kwargs: Any) -> None:
         if isinstance(huber_delta, bool) or not isinstance(huber_delta, (int, float)) or not huber_delta > 0:
             raise ValueError(f"huber_delta={huber_delta!r}: expected a number > 0")
+        if isinstance(advantage_learning, bool) or not isinstance(advantage_learning, (int, float)) \
+                or not 0 <= advantage_learning < 1:
+            raise ValueError(f"advantage_learning={advantage_learning!r}: expected a number in [0, 1)")
         self.huber_delta = float(huber_delta)
+        self.advantage_learning = float(advantage_learning)
         super().__init__(*args, **kwargs)
 
     def td_targets(self, batch: Batch) -> th.Tensor:
-        """``r + gamma * Q_target(s', argmax_a Q(s', a))`` for a sampled batch, (N, 1)."""
+        """``r + gamma * Q_target(s', argmax_a Q(s', a))`` for a sampled batch, (N, 1), less
+        ``advantage_learning`` times the taken action's gap ``max_b Q_target(s, b) - Q_target(s, a)``."""
         discounts = batch.discounts if batch.discounts is not None else self.gamma
         with th.no_grad():
             next_actions = self.q_net(batch.next_observations).argmax(dim=1, keepdim=True)
             next_values = th.gather(self.q_net_target(batch.next_observations), dim=1, index=next_actions)
-            return batch.rewards + (1 - batch.dones) * discounts * next_values
+            targets = batch.rewards + (1 - batch.dones) * discounts * next_values
+            if self.advantage_learning:
+                values = self.q_net_target(batch.observations)
+                gaps = values.max(dim=1, keepdim=True).values - th.gather(values, dim=1, index=batch.actions.long())
+                targets = targets - self.advantage_learning * gaps
+            return targets
 
     def td_loss(self, batch: Batch, q_values: th.Tensor) -> th.Tensor:
         """Huber's loss (threshold ``huber_delta``) on the TD errors of a sampled batch whose

@@ -57,7 +57,7 @@ class DQfD(DoubleDQN):
     :param margin: ``l`` of the large-margin loss (the Q-values' units: rewards as the learner
         sees them).
     :param margin_weight: the large-margin loss's weight beside the TD loss.
-    Every other argument is :class:`DoubleDQN`'s (SB3 ``DQN``'s and ``huber_delta``).
+    Every other argument is :class:`DoubleDQN`'s (SB3 ``DQN``'s, ``huber_delta`` and ``advantage_learning``).
     """
 
     def __init__(self, *args: Any, demo_fraction: float = 0.25, margin: float = 0.8, margin_weight: float = 1.0,

@@ -236,6 +236,7 @@ def available_memory() -> int | None:
 def build_learner(
     algo: str, env: Any, learner_kwargs: dict[str, Any], seed: int, device: str, policy: str | None,
     double_q: bool = False, demonstrations: Any = None, auxiliary: Any = None, huber_delta: float = 1.0,
+    advantage_learning: float = 0.0,
 ) -> Any:
     """A fresh learner; a value the learner rejects becomes a :class:`UsageError`.
 
@@ -247,6 +248,8 @@ def build_learner(
         training env's labels.
     :param huber_delta: the TD loss's Huber threshold of those three learners (plain SB3 DQN's
         is 1; another value for it is a :class:`UsageError`).
+    :param advantage_learning: the advantage-learning alpha of those three learners (plain SB3
+        DQN has none; another value than 0 for it is a :class:`UsageError`).
     """
     try:
         if algo == "qlearning":
@@ -267,9 +270,11 @@ def build_learner(
             kwargs["replay_buffer_kwargs"] = {**dict(kwargs.get("replay_buffer_kwargs") or {}),
                                               "label_key": auxiliary.info_key}
         if learner is not DQN:
-            kwargs["huber_delta"] = huber_delta
+            kwargs.update(huber_delta=huber_delta, advantage_learning=advantage_learning)
         elif huber_delta != 1.0:
             raise ValueError(f"huber_delta={huber_delta} needs double_q=true (SB3's own DQN keeps 1)")
+        elif advantage_learning:
+            raise ValueError(f"advantage_learning={advantage_learning} needs double_q=true (SB3's own DQN has none)")
         return learner(policy_for(single, policy), env, seed=seed, device=device, verbose=0, **kwargs)
     except (TypeError, ValueError, AssertionError) as error:
         raise UsageError(f"cannot build {algo} with {learner_kwargs}: {error}") from error

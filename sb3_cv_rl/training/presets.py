@@ -15,7 +15,8 @@ from sb3_cv_rl.training.demonstrations import Demonstrations, parse_demonstratio
 from sb3_cv_rl.training.evaluation import SELECTION_FIGURES
 
 #: Keys of a preset that configure the run rather than the learner's constructor.
-RUN_KEYS = ("n_timesteps", "eval_episodes", "policy", "reward_scale", "double_q", "huber_delta", "eval_every",
+RUN_KEYS = ("n_timesteps", "eval_episodes", "policy", "reward_scale", "double_q", "huber_delta", "advantage_learning",
+            "eval_every",
             "eval_every_episodes", "choice_episodes", "checkpoint_every", "demonstrations", "auxiliary",
             "train_env_kwargs", "n_envs", "select_by")
 
@@ -55,6 +56,9 @@ class Preset:
     #: the TD loss's Huber threshold (:class:`~sb3_cv_rl.policies.DoubleDQN` and the learners
     #: built on it; SB3's DQN has 1)
     huber_delta: float = 1.0
+    #: advantage learning's alpha in the TD targets (:class:`~sb3_cv_rl.policies.DoubleDQN` and
+    #: the learners built on it; 0: none)
+    advantage_learning: float = 0.0
 
 
 def preset_table(algo: str) -> dict[str, dict[str, Any]]:
@@ -130,6 +134,10 @@ def resolve_preset(
     huber_delta = settings.pop("huber_delta", 1.0)
     if isinstance(huber_delta, bool) or not isinstance(huber_delta, (int, float)) or not huber_delta > 0:
         raise UsageError(f"huber_delta must be a number > 0, got {huber_delta!r}")
+    advantage_learning = settings.pop("advantage_learning", 0.0)
+    if isinstance(advantage_learning, bool) or not isinstance(advantage_learning, (int, float)) \
+            or not 0 <= advantage_learning < 1:
+        raise UsageError(f"advantage_learning must be a number in [0, 1), got {advantage_learning!r}")
     eval_every = settings.pop("eval_every", 0)
     eval_every_episodes = settings.pop("eval_every_episodes", 10)
     checkpoint_every = settings.pop("checkpoint_every", 0)
@@ -147,6 +155,9 @@ def resolve_preset(
     if huber_delta != 1.0 and not (double_q or auxiliary or demonstrations):
         raise UsageError(f"huber_delta={huber_delta} sets the TD loss of sb3-cv-rl's DQN learners; SB3's own DQN "
                          "keeps 1: give double_q=true as well")
+    if advantage_learning and not (double_q or auxiliary or demonstrations):
+        raise UsageError(f"advantage_learning={advantage_learning} sets the TD targets of sb3-cv-rl's DQN learners; "
+                         "SB3's own DQN has none: give double_q=true as well")
     for key, value in (("eval_every", eval_every), ("eval_every_episodes", eval_every_episodes),
                        ("checkpoint_every", checkpoint_every), ("choice_episodes", choice_episodes)):
         if not isinstance(value, int) or isinstance(value, bool) or value < 0:
@@ -155,7 +166,7 @@ def resolve_preset(
                   eval_every, max(1, eval_every_episodes), settings, checkpoint_every=checkpoint_every,
                   env_kwargs=env_kwargs, demonstrations=demonstrations, choice_episodes=choice_episodes,
                   auxiliary=auxiliary, train_env_kwargs=train_env_kwargs, n_envs=n_envs, select_by=select_by,
-                  huber_delta=float(huber_delta))
+                  huber_delta=float(huber_delta), advantage_learning=float(advantage_learning))
 
 
 def parse_train_env_kwargs(value: Any) -> dict[str, Any]:

@@ -257,7 +257,8 @@ def recorded_preset(config: dict[str, Any]) -> Preset:
                   train_env_kwargs=parse_train_env_kwargs(config.get("train_env_kwargs")),
                   n_envs=int(config.get("n_envs") or 1),
                   select_by=str(config.get("select_by") or "mean_return"),
-                  huber_delta=float(config.get("huber_delta") or 1.0))
+                  huber_delta=float(config.get("huber_delta") or 1.0),
+                  advantage_learning=float(config.get("advantage_learning") or 0.0))
 
 
 def check_train_env(settings: TrainSettings, train_env_kwargs: dict[str, Any], env: Any) -> None:
@@ -351,6 +352,7 @@ def run_config(plan: RunPlan) -> dict[str, Any]:
         "reward_scale": preset.reward_scale,
         "double_q": preset.double_q,
         "huber_delta": preset.huber_delta,
+        "advantage_learning": preset.advantage_learning,
         "eval_every": preset.eval_every,
         "eval_every_episodes": preset.eval_every_episodes,
         "choice_episodes": preset.choice_episodes,
@@ -523,7 +525,8 @@ def train(settings: TrainSettings, resume_dir: str | Path | None = None) -> dict
     model = algorithms.build_learner(plan.algo, train_env, plan.preset.learner_kwargs, settings.seed,
                                      settings.device, plan.policy, double_q=plan.preset.double_q,
                                      demonstrations=plan.preset.demonstrations, auxiliary=plan.preset.auxiliary,
-                                     huber_delta=plan.preset.huber_delta)
+                                     huber_delta=plan.preset.huber_delta,
+                                     advantage_learning=plan.preset.advantage_learning)
     taught = teach(plan, model, pretrain=checkpoint is None) if plan.preset.demonstrations is not None else None
     if checkpoint is not None:
         model = restore_checkpoint(checkpoint, plan.algo, model, train_env, log, settings.device)

@@ -9,6 +9,9 @@
 #   huber_delta    the TD loss's Huber threshold, in the learner's reward units (default 1, as
 #                  SB3's DQN): a TD error beyond it pulls no harder than one at it; with
 #                  double_q, demonstrations or auxiliary only
+#   advantage_learning  alpha in [0, 1): every action's TD target less alpha times its gap to
+#                  the best action on the target network (Bellemare et al. 2016; default 0);
+#                  with double_q, demonstrations or auxiliary only
 #   eval_every     every this many steps, play eval_every_episodes deterministic episodes and
 #                  keep the best model as best_model.zip (0: off); the final evaluation then
 #                  plays best_model.zip
@@ -44,6 +47,7 @@ default:
   reward_scale: 1.0
   double_q: false
   huber_delta: 1.0
+  advantage_learning: 0.0
   eval_every: 0
   eval_every_episodes: 10
   select_by: mean_return
