@@ -255,6 +255,12 @@ for repeat in (2, 4):
 #: little, such as braking and holding the speed for one step, at the env's own 0.1 s steps.
 AGENTS["teacher-visible-cautious-huber-20-al-0.9"] = ({}, {**AGENTS["teacher-visible-cautious-huber-20"][1],
                                                           "advantage_learning": 0.9})
+#: The preset with the bird-eye view in place of the LIDAR image: the same square, every car
+#: drawn as a green box (what the simulator knows), where the LIDAR shows a car as the few points
+#: its rays hit, among the buildings'. Not a sensor a car has: it measures how much of the
+#: students' gap is seeing the cars in the LIDAR image.
+AGENTS["teacher-visible-cautious-huber-20-birdeye"] = ({"observations": ["camera", "birdeye", "state"]},
+                                                       AGENTS["teacher-visible-cautious-huber-20"][1])
 #: The preset's threshold is 20; every agent that names no threshold keeps SB3's 1.
 AGENTS = {name: (env_kwargs, {"huber_delta": 1.0, **hyperparams}) for name, (env_kwargs, hyperparams) in AGENTS.items()}
 DRIVERS = ["random", *TEACHERS, "cruise"]  # no training: random actions, the teachers, the lane keeper
