@@ -130,52 +130,37 @@ def test_learning_rate_schedules():
         learning_rate_schedule("cosine:0.1")
 
 
-def test_huber_delta_is_recorded_reaches_the_learner_and_is_refused_for_plain_dqn(tmp_path):
+@pytest.mark.parametrize("key, value, default, other, plain_dqn_error, bad, bad_error, build_error", [
+    ("huber_delta", 20.0, 1.0, 3.0,
+     "huber_delta=3.0 sets the TD loss of sb3-cv-rl's DQN learners; SB3's own DQN keeps 1: give double_q=true as well",
+     0, "huber_delta must be a number > 0, got 0", r"huber_delta=3.0 needs double_q=true \(SB3's own DQN keeps 1\)"),
+    ("advantage_learning", 0.9, 0.0, 0.5,
+     "advantage_learning=0.5 sets the TD targets of sb3-cv-rl's DQN learners; SB3's own DQN has none: give "
+     "double_q=true as well",
+     1, r"advantage_learning must be a number in \[0, 1\), got 1",
+     r"advantage_learning=0.5 needs double_q=true \(SB3's own DQN has none\)"),
+])
+def test_a_td_setting_is_recorded_reaches_the_learner_and_is_refused_for_plain_dqn(
+        tmp_path, key, value, default, other, plain_dqn_error, bad, bad_error, build_error):
+    """``other``: a valid value that is not the default, which plain DQN refuses."""
     from stable_baselines3.common.env_util import make_vec_env
 
     from sb3_cv_rl.training.algorithms import build_learner
     from sb3_cv_rl.training.trainer import TrainSettings, plan_run, recorded_preset, run_config
 
     plan = plan_run(TrainSettings(env_id="CartPole-v1", output=str(tmp_path),
-                                  hyperparams={"double_q": True, "huber_delta": 20}))
-    assert plan.preset.huber_delta == 20.0 and run_config(plan)["huber_delta"] == 20.0
-    assert recorded_preset(run_config(plan)).huber_delta == 20.0  # a resumed run keeps it
-    assert "huber_delta" not in plan.preset.learner_kwargs
+                                  hyperparams={"double_q": True, key: value}))
+    assert getattr(plan.preset, key) == value and run_config(plan)[key] == value
+    assert getattr(recorded_preset(run_config(plan)), key) == value  # a resumed run keeps it
+    assert key not in plan.preset.learner_kwargs
     model = build_learner("dqn", make_vec_env("CartPole-v1"), {}, 0, "cpu", None, double_q=True,
-                          huber_delta=plan.preset.huber_delta)
-    assert model.huber_delta == 20.0
-    assert plan_run(TrainSettings(env_id="CartPole-v1", output=str(tmp_path))).preset.huber_delta == 1.0
-    with pytest.raises(UsageError, match="huber_delta=3.0 sets the TD loss of sb3-cv-rl's DQN learners; SB3's own "
-                                         "DQN keeps 1: give double_q=true as well"):
-        plan_run(TrainSettings(env_id="CartPole-v1", output=str(tmp_path), hyperparams={"huber_delta": 3.0}))
-    with pytest.raises(UsageError, match="huber_delta must be a number > 0, got 0"):
-        plan_run(TrainSettings(env_id="CartPole-v1", output=str(tmp_path),
-                               hyperparams={"double_q": True, "huber_delta": 0}))
-    with pytest.raises(UsageError, match=r"huber_delta=3.0 needs double_q=true \(SB3's own DQN keeps 1\)"):
-        build_learner("dqn", make_vec_env("CartPole-v1"), {}, 0, "cpu", None, huber_delta=3.0)
-    assert not any(tmp_path.iterdir())  # nothing written
-
-
-def test_advantage_learning_is_recorded_reaches_the_learner_and_is_refused_for_plain_dqn(tmp_path):
-    from stable_baselines3.common.env_util import make_vec_env
-
-    from sb3_cv_rl.training.algorithms import build_learner
-    from sb3_cv_rl.training.trainer import TrainSettings, plan_run, recorded_preset, run_config
-
-    plan = plan_run(TrainSettings(env_id="CartPole-v1", output=str(tmp_path),
-                                  hyperparams={"double_q": True, "advantage_learning": 0.9}))
-    assert plan.preset.advantage_learning == 0.9 and run_config(plan)["advantage_learning"] == 0.9
-    assert recorded_preset(run_config(plan)).advantage_learning == 0.9  # a resumed run keeps it
-    model = build_learner("dqn", make_vec_env("CartPole-v1"), {}, 0, "cpu", None, double_q=True,
-                          advantage_learning=plan.preset.advantage_learning)
-    assert model.advantage_learning == 0.9
-    assert plan_run(TrainSettings(env_id="CartPole-v1", output=str(tmp_path))).preset.advantage_learning == 0.0
-    with pytest.raises(UsageError, match="advantage_learning=0.5 sets the TD targets of sb3-cv-rl's DQN learners; "
-                                         "SB3's own DQN has none: give double_q=true as well"):
-        plan_run(TrainSettings(env_id="CartPole-v1", output=str(tmp_path), hyperparams={"advantage_learning": 0.5}))
-    with pytest.raises(UsageError, match=r"advantage_learning must be a number in \[0, 1\), got 1"):
-        plan_run(TrainSettings(env_id="CartPole-v1", output=str(tmp_path),
-                               hyperparams={"double_q": True, "advantage_learning": 1}))
-    with pytest.raises(UsageError, match=r"advantage_learning=0.5 needs double_q=true \(SB3's own DQN has none\)"):
-        build_learner("dqn", make_vec_env("CartPole-v1"), {}, 0, "cpu", None, advantage_learning=0.5)
+                          **{key: getattr(plan.preset, key)})
+    assert getattr(model, key) == value
+    assert getattr(plan_run(TrainSettings(env_id="CartPole-v1", output=str(tmp_path))).preset, key) == default
+    with pytest.raises(UsageError, match=plain_dqn_error):
+        plan_run(TrainSettings(env_id="CartPole-v1", output=str(tmp_path), hyperparams={key: other}))
+    with pytest.raises(UsageError, match=bad_error):
+        plan_run(TrainSettings(env_id="CartPole-v1", output=str(tmp_path), hyperparams={"double_q": True, key: bad}))
+    with pytest.raises(UsageError, match=build_error):
+        build_learner("dqn", make_vec_env("CartPole-v1"), {}, 0, "cpu", None, **{key: other})
     assert not any(tmp_path.iterdir())  # nothing written
