@@ -101,6 +101,13 @@ evaluation seeds for
   teacher-visible-cautious-huber-20-w3, teacher-visible-cautious-huber-20-margin-2  the preset
               with the labels' loss at weight 3 instead of 1, and with a large margin of 2
               instead of 0.8 (auxiliary: weight, margin)
+  teacher-visible-cautious-huber-20-repeat-2, -repeat-4  the preset deciding every 0.2 and 0.4 s
+              (the env's action_repeat: 2 and 4), on the same steps of dt (--steps divided by
+              the repeat), gradient steps and schedules in seconds of driving
+  teacher-visible-cautious-huber-20-al-0.9  the preset with advantage learning at 0.9
+              (advantage_learning): every action's TD target less 0.9 times its gap to the best
+  teacher-visible-cautious-huber-20-birdeye  the preset with the bird-eye view, every car drawn,
+              in place of the LIDAR image (observations: camera, birdeye, state)
 
 Every DQN agent is train.py's preset for the env with the named changes: the agents from state
 to aux-0.01 without the preset's teacher labels, and every agent with SB3's Huber threshold of 1
