@@ -108,6 +108,9 @@ evaluation seeds for
               (advantage_learning): every action's TD target less 0.9 times its gap to the best
   teacher-visible-cautious-huber-20-birdeye  the preset with the bird-eye view, every car drawn,
               in place of the LIDAR image (observations: camera, birdeye, state)
+  teacher-visible-cautious-huber-20-balance-0.5, -balance-1  the preset with its labels' loss
+              weighing each row by its label's count in the batch to the power -0.5 and -1
+              (auxiliary.balance): braking rows, a few in a batch, weigh more
 
 Every DQN agent is train.py's preset for the env with the named changes: the agents from state
 to aux-0.01 without the preset's teacher labels, and every agent with SB3's Huber threshold of 1
@@ -268,6 +271,12 @@ AGENTS["teacher-visible-cautious-huber-20-al-0.9"] = ({}, {**AGENTS["teacher-vis
 #: students' gap is seeing the cars in the LIDAR image.
 AGENTS["teacher-visible-cautious-huber-20-birdeye"] = ({"observations": ["camera", "birdeye", "state"]},
                                                        AGENTS["teacher-visible-cautious-huber-20"][1])
+#: The preset with its labels' loss weighing a batch's labels alike rather than its rows
+#: (auxiliary.balance 0.5 and 1): the teacher brakes on a few rows of each batch, and holds the
+#: speed or accelerates on most; at 1 each action the batch labels counts alike.
+for balance in (0.5, 1):
+    AGENTS[f"teacher-visible-cautious-huber-20-balance-{balance}"] = ({}, {
+        **AGENTS["teacher-visible-cautious-huber-20"][1], "auxiliary": {**CAUTIOUS_LABELS, "balance": float(balance)}})
 #: The preset's threshold is 20; every agent that names no threshold keeps SB3's 1.
 AGENTS = {name: (env_kwargs, {"huber_delta": 1.0, **hyperparams}) for name, (env_kwargs, hyperparams) in AGENTS.items()}
 DRIVERS = ["random", *TEACHERS, "cruise"]  # no training: random actions, the teachers, the lane keeper

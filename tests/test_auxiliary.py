@@ -118,13 +118,33 @@ def loss_on_a_fixed_batch(model):
         return batch, model.batch_loss(32), DoubleDQN.batch_loss(model, 32)
 
 
-def test_the_loss_is_td_plus_the_weighted_cross_entropy_of_the_known_labels():
-    model = aux_model(weight=0.5)
+def row_weights(labels: th.Tensor, balance: float) -> th.Tensor:
+    """Each row's weight, counted by hand: 1 / (its label's rows) ** balance, with a mean of 1."""
+    counts = [int((labels == label).sum()) for label in labels]
+    weights = th.tensor([count ** -balance for count in counts])
+    return weights / weights.mean()
+
+
+def test_balanced_weights_by_hand():
+    from sb3_cv_rl.policies.auxiliary import balanced_weights
+
+    labels = th.tensor([0, 0, 0, 2])
+    th.testing.assert_close(balanced_weights(labels, 3, 0.0), th.ones(4))
+    th.testing.assert_close(balanced_weights(labels, 3, 1.0), th.tensor([2 / 3, 2 / 3, 2 / 3, 2.0]))  # 2 each
+    half = balanced_weights(labels, 3, 0.5)
+    assert float(half.mean()) == pytest.approx(1.0) and float(half[3] / half[0]) == pytest.approx(3 ** 0.5)
+
+
+@pytest.mark.parametrize("balance", [0.0, 1.0])
+def test_the_loss_is_td_plus_the_weighted_cross_entropy_of_the_known_labels(balance):
+    model = aux_model(weight=0.5, aux_balance=balance)
     batch, got, td = loss_on_a_fixed_batch(model)
     with th.no_grad():
         features = model.q_net.extract_features(batch.observations, model.q_net.features_extractor)
         known = batch.labels >= 0
-        cross_entropy = th.nn.functional.cross_entropy(model.aux_head(features[known]), batch.labels[known])
+        rows = th.nn.functional.cross_entropy(model.aux_head(features[known]), batch.labels[known], reduction="none")
+        cross_entropy = (row_weights(batch.labels[known], balance) * rows).mean()
+    assert len(set(batch.labels[known].tolist())) == 2  # both labels: the balance changes the loss
     th.testing.assert_close(got, td + 0.5 * cross_entropy)
 
 
@@ -159,16 +179,19 @@ def test_the_head_learns_the_label_the_image_shows_only_through_its_loss(weight)
     assert model.progress_figures() == {}  # read once
 
 
-def test_with_action_labels_the_loss_is_td_plus_the_weighted_large_margin_and_there_is_no_head():
+@pytest.mark.parametrize("balance", [0.0, 0.5])
+def test_with_action_labels_the_loss_is_td_plus_the_weighted_large_margin_and_there_is_no_head(balance):
     from sb3_cv_rl.policies.dqfd import large_margin_loss
 
-    model = aux_model(weight=0.5, teacher=True)
+    model = aux_model(weight=0.5, teacher=True, aux_balance=balance)
     assert model.aux_head is None and model.optimizers() == [model.policy.optimizer]
     batch, got, td = loss_on_a_fixed_batch(model)
     with th.no_grad():
         known = batch.labels >= 0
-        margin = large_margin_loss(model.q_net(batch.observations)[known], batch.labels[known].unsqueeze(1), 0.5)
-    assert float(margin) > 0
+        q_values, labels = model.q_net(batch.observations)[known], batch.labels[known]
+        margin = large_margin_loss(q_values, labels.unsqueeze(1), 0.5, row_weights(labels, balance))
+        unweighted = large_margin_loss(q_values, labels.unsqueeze(1), 0.5)
+    assert float(margin) > 0 and (balance == 0) == bool(th.isclose(margin, unweighted))
     th.testing.assert_close(got, td + 0.5 * margin)
 
 
@@ -192,7 +215,8 @@ def test_action_labels_make_the_teachers_action_the_greedy_one_only_through_thei
 
 def test_action_labels_need_one_class_per_action_and_the_loss_must_be_known():
     for kwargs, message in (({"aux_classes": 3}, "must be the env's 2 actions"), ({"aux_loss": "hinge"}, "aux_loss"),
-                            ({"aux_margin": -1.0}, "aux_margin"), ({"teacher_drives": 1.5}, "teacher_drives=1.5")):
+                            ({"aux_margin": -1.0}, "aux_margin"), ({"teacher_drives": 1.5}, "teacher_drives=1.5"),
+                            ({"aux_balance": 2}, "aux_balance=2: expected a number from 0 to 1")):
         with pytest.raises(ValueError, match=message):
             aux_model(teacher=True, **kwargs)
     with pytest.raises(ValueError, match="teacher_drives needs labels that are a teacher's actions"):
@@ -290,7 +314,7 @@ def test_the_teacher_action_label_is_the_teachers_action_on_the_observation_retu
 
 @pytest.mark.parametrize("auxiliary", [{"label": "intersection", "weight": 0.5},
                                        {"label": "rules-visible-action", "weight": 0.5, "margin": 0.3,
-                                        "teacher_drives": 0.5}])
+                                        "teacher_drives": 0.5, "balance": 0.5}])
 def test_a_run_with_an_auxiliary_label_records_it_and_loads_with_dqn(tmp_path, auxiliary):
     import yaml
     from stable_baselines3 import DQN
@@ -308,7 +332,8 @@ def test_a_run_with_an_auxiliary_label_records_it_and_loads_with_dqn(tmp_path, a
     assert recorded_preset(config).auxiliary == plan_run(settings).preset.auxiliary  # what --resume reads
     if "margin" in auxiliary:
         learner_kwargs = plan_run(settings).preset.auxiliary.learner_kwargs()
-        assert (learner_kwargs["aux_margin"], learner_kwargs["teacher_drives"]) == (0.3, 0.5)
+        assert (learner_kwargs["aux_margin"], learner_kwargs["teacher_drives"], learner_kwargs["aux_balance"]) \
+            == (0.3, 0.5, 0.5)
     model = DQN.load(run_dir / "model.zip")
     assert model.num_timesteps == 600
 

@@ -179,6 +179,8 @@ def test_bad_demonstrations_are_refused_before_anything_is_written(capsys, tmp_p
     ("{label: intersection, margin: 0.5}", "auxiliary.margin is for action labels (rules-action, "),
     ("{label: rules-action, teacher_drives: 2}", "auxiliary.teacher_drives is a probability from 0 to 1, got 2"),
     ("{label: intersection, teacher_drives: 0.5}", "auxiliary.teacher_drives is for action labels (rules-action, "),
+    ("{label: intersection, balance: 1.5}", "auxiliary.balance is a number from 0 to 1, got 1.5"),
+    ("{label: intersection, balance: yes}", "auxiliary.balance must be a number >= 0, got True"),
     ("{label: intersection, size: 3}", "auxiliary key"),
     ("intersection", "auxiliary must be a mapping"),
 ])

@@ -32,6 +32,11 @@ teacher's episodes every action is the labelled one (the episode's first, whose 
 unknown, is the learner's), and the replay buffer stores what was done. The TD loss then sees
 the returns of the teacher's choices, e.g. braking for a contested intersection and surviving
 it, which a learner that seldom makes them rarely sees.
+
+``aux_balance=b`` weighs each labelled row of a batch by its label's count in the batch to the
+power ``-b`` (scaled to a mean weight of 1): at 0 every row counts alike and the common labels
+(driving on) outweigh the rare ones (braking for a contested intersection) in the loss; at 1
+every label present counts alike, as a class-balanced loss does.
 """
 
 from __future__ import annotations
@@ -51,6 +56,15 @@ from sb3_cv_rl.policies.replay_buffer import LeanDictReplayBuffer
 AUX_LOSSES = ("cross_entropy", "large_margin")
 
 
+def balanced_weights(labels: th.Tensor, n_classes: int, balance: float) -> th.Tensor:
+    """Each row's weight in a loss over ``labels`` (N,): the count of its label among them to the
+    power ``-balance``, scaled to a mean of 1. At 0 every weight is 1; at 1 every label present
+    has the same total weight, N over the number of labels present."""
+    counts = th.bincount(labels, minlength=n_classes).to(th.float32)
+    weights = counts[labels] ** -balance
+    return weights * (len(labels) / weights.sum())
+
+
 class AuxiliaryDQN(DoubleDQN):
     """Double DQN (:class:`DoubleDQN`) with an auxiliary classification loss on its features.
 
@@ -68,11 +82,14 @@ class AuxiliaryDQN(DoubleDQN):
     :param teacher_drives: the probability, at the start, that a training episode is driven by
         the teacher whose actions the labels are; it falls linearly to 0 at half the steps
         (``"large_margin"`` only; default 0: the learner drives every episode).
+    :param aux_balance: in [0, 1], how far the auxiliary loss weighs the labels of a batch
+        alike rather than its rows alike (:func:`balanced_weights`; default 0: every row alike).
     Every other argument is :class:`DoubleDQN`'s (SB3 ``DQN``'s, ``huber_delta`` and ``advantage_learning``).
     """
 
     def __init__(self, *args: Any, aux_classes: int = 3, aux_weight: float = 1.0, aux_loss: str = "cross_entropy",
-                 aux_margin: float = 0.8, teacher_drives: float = 0.0, **kwargs: Any) -> None:
+                 aux_margin: float = 0.8, teacher_drives: float = 0.0, aux_balance: float = 0.0,
+                 **kwargs: Any) -> None:
         if isinstance(aux_classes, bool) or not isinstance(aux_classes, int) or aux_classes < 2:
             raise ValueError(f"aux_classes={aux_classes!r}: expected an int >= 2")
         for name, value in (("aux_weight", aux_weight), ("aux_margin", aux_margin)):
@@ -83,11 +100,13 @@ class AuxiliaryDQN(DoubleDQN):
         if isinstance(teacher_drives, bool) or not isinstance(teacher_drives, (int, float)) \
                 or not 0 <= teacher_drives <= 1:
             raise ValueError(f"teacher_drives={teacher_drives!r}: expected a probability from 0 to 1")
+        if isinstance(aux_balance, bool) or not isinstance(aux_balance, (int, float)) or not 0 <= aux_balance <= 1:
+            raise ValueError(f"aux_balance={aux_balance!r}: expected a number from 0 to 1")
         if teacher_drives and aux_loss != "large_margin":
             raise ValueError("teacher_drives needs labels that are a teacher's actions (aux_loss='large_margin')")
         self.aux_classes, self.aux_weight, self.aux_loss, self.aux_margin = \
             aux_classes, float(aux_weight), aux_loss, float(aux_margin)
-        self.teacher_drives = float(teacher_drives)
+        self.teacher_drives, self.aux_balance = float(teacher_drives), float(aux_balance)
         super().__init__(*args, **kwargs)
 
     def _setup_model(self) -> None:
@@ -156,8 +175,8 @@ class AuxiliaryDQN(DoubleDQN):
 
     def batch_loss(self, batch_size: int) -> th.Tensor:
         """Huber's loss on the TD errors of a sampled batch, plus ``aux_weight`` times the
-        auxiliary loss on its rows of known label: the head's cross-entropy, or the large
-        margin of the labelled actions on the Q-values."""
+        auxiliary loss on its rows of known label (weighted by ``aux_balance``): the head's
+        cross-entropy, or the large margin of the labelled actions on the Q-values."""
         batch = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
         features = self.q_net.extract_features(batch.observations, self.q_net.features_extractor)
         q_values = self.q_net.q_net(features)
@@ -169,12 +188,14 @@ class AuxiliaryDQN(DoubleDQN):
         if int(labels.max()) >= self.aux_classes:
             raise ValueError(f"a label {int(labels.max())} is out of range for aux_classes={self.aux_classes}")
         labels = labels[known]
+        weights = balanced_weights(labels, self.aux_classes, self.aux_balance) if self.aux_balance else None
         if self.aux_head is None:  # the labels are actions
             predicted = q_values[known]
-            aux_loss = large_margin_loss(predicted, labels.unsqueeze(1), self.aux_margin)
+            aux_loss = large_margin_loss(predicted, labels.unsqueeze(1), self.aux_margin, weights)
         else:
             predicted = self.aux_head(features[known])
-            aux_loss = F.cross_entropy(predicted, labels)
+            aux_loss = F.cross_entropy(predicted, labels, reduction="none")
+            aux_loss = aux_loss.mean() if weights is None else (weights * aux_loss).mean()
         with th.no_grad():  # rows: the label, columns: the prediction (the head's or the greedy action)
             pairs = labels * self.aux_classes + predicted.argmax(dim=1)
             self._confusion += th.bincount(pairs, minlength=self.aux_classes ** 2).view(self.aux_classes, -1).cpu()

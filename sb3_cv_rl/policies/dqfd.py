@@ -39,14 +39,18 @@ def concat_batches(first: Batch, second: Batch) -> Batch:
     return type(first)(*(join(a, b) for a, b in zip(first, second, strict=True)))
 
 
-def large_margin_loss(q_values: th.Tensor, teacher_actions: th.Tensor, margin: float) -> th.Tensor:
+def large_margin_loss(q_values: th.Tensor, teacher_actions: th.Tensor, margin: float,
+                      weights: th.Tensor | None = None) -> th.Tensor:
     """DQfD's ``J_E``, averaged over the rows: ``max_a [Q(s, a) + l(a_E, a)] - Q(s, a_E)``.
 
     :param q_values: (N, n_actions).
     :param teacher_actions: (N, 1) integer actions the teacher took.
+    :param weights: (N,) each row's weight in the mean (None: 1 each), e.g.
+        :func:`~sb3_cv_rl.policies.auxiliary.balanced_weights`.
     """
     margins = th.full_like(q_values, margin).scatter_(1, teacher_actions, 0.0)
-    return ((q_values + margins).max(dim=1).values - q_values.gather(1, teacher_actions).squeeze(1)).mean()
+    rows = (q_values + margins).max(dim=1).values - q_values.gather(1, teacher_actions).squeeze(1)
+    return rows.mean() if weights is None else (weights * rows).mean()
 
 
 class DQfD(DoubleDQN):

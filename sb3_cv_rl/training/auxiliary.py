@@ -9,6 +9,8 @@ The preset entry is a mapping::
       margin: 0.8           # action labels only: the large margin, in the learner's reward units
       teacher_drives: 0.5   # action labels only: the share of the episodes the teacher drives at
                             # the start, falling linearly to 0 at half the steps (default 0)
+      balance: 0.5          # 0 to 1: how far each batch's labels weigh alike in the loss rather
+                            # than its rows (default 0; 1: class-balanced)
 
 A class label (``intersection``) is predicted by a head on the features (its cross-entropy);
 an action label (``rules-action``, ``rules-visible-action``: what that teacher would do in the
@@ -79,19 +81,21 @@ class Auxiliary:
     weight: float = 1.0
     margin: float | None = None  # action labels only; None: DEFAULT_MARGIN there
     teacher_drives: float | None = None  # action labels only; None: 0, the learner drives every episode
+    balance: float | None = None  # None: 0, every row of a batch alike
 
     def learner_kwargs(self) -> dict[str, Any]:
         """The :class:`~sb3_cv_rl.policies.AuxiliaryDQN` arguments these settings give."""
         label = LABELS[self.label]
-        kwargs = {"aux_classes": len(label.load()[1]), "aux_weight": self.weight, "aux_loss": label.loss}
+        kwargs = {"aux_classes": len(label.load()[1]), "aux_weight": self.weight, "aux_loss": label.loss,
+                  "aux_balance": self.balance or 0.0}
         if label.loss == "cross_entropy":
             return kwargs
         return {**kwargs, "aux_margin": DEFAULT_MARGIN if self.margin is None else self.margin,
                 "teacher_drives": self.teacher_drives or 0.0}
 
     def recorded(self) -> dict[str, Any]:
-        """The settings as a run's ``config.yaml`` keeps them (a margin and teacher_drives only
-        where given)."""
+        """The settings as a run's ``config.yaml`` keeps them (a margin, teacher_drives and
+        balance only where given)."""
         return {key: value for key, value in asdict(self).items() if value is not None}
 
     @property
@@ -112,26 +116,31 @@ class Auxiliary:
 def parse_auxiliary(value: Any) -> Auxiliary | None:
     """A preset's ``auxiliary`` value: None (or absent) for none, else a mapping.
 
-    :raises UsageError: not a mapping, an unknown key or label, a weight or margin out of range,
-        or a margin for a label that is not an action.
+    :raises UsageError: not a mapping, an unknown key or label, a weight, margin or balance out of
+        range, or a margin for a label that is not an action.
     """
-    value = preset_mapping(value, "auxiliary", ("label", "weight", "margin", "teacher_drives"), error=UsageError)
+    value = preset_mapping(value, "auxiliary", ("label", "weight", "margin", "teacher_drives", "balance"),
+                           error=UsageError)
     if value is None:
         return None
     label = value.get("label")
     if label not in LABELS:
         raise UsageError(f"auxiliary.label={label!r} is not a label; valid: {', '.join(LABELS)}")
     weight, margin, drives = value.get("weight", Auxiliary.weight), value.get("margin"), value.get("teacher_drives")
-    numbers = {"weight": weight, **{key: number for key, number in (("margin", margin), ("teacher_drives", drives))
+    balance = value.get("balance")
+    numbers = {"weight": weight, **{key: number for key, number in
+                                    (("margin", margin), ("teacher_drives", drives), ("balance", balance))
                                     if number is not None}}  # absent: the default
     for key, number in numbers.items():
         if isinstance(number, bool) or not isinstance(number, (int, float)) or not number >= 0:
             raise UsageError(f"auxiliary.{key} must be a number >= 0, got {number!r}")
     if drives is not None and drives > 1:
         raise UsageError(f"auxiliary.teacher_drives is a probability from 0 to 1, got {drives!r}")
+    if balance is not None and balance > 1:
+        raise UsageError(f"auxiliary.balance is a number from 0 to 1, got {balance!r}")
     for key in ("margin", "teacher_drives"):
         if key in numbers and LABELS[label].loss != "large_margin":
             actions = ", ".join(name for name, known in LABELS.items() if known.loss == "large_margin")
             raise UsageError(f"auxiliary.{key} is for action labels ({actions}), not {label!r}")
     return Auxiliary(label, float(weight), None if margin is None else float(margin),
-                     None if drives is None else float(drives))
+                     None if drives is None else float(drives), None if balance is None else float(balance))
