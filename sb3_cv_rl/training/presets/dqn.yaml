@@ -29,8 +29,8 @@
 #                  margin_weight (sb3_cv_rl/training/demonstrations.py); null: none
 #   auxiliary      the training envs label every observation with what the simulator knows
 #                  and DQN's features also learn to predict it (AuxiliaryDQN, Double-DQN
-#                  targets): a mapping of label, weight (sb3_cv_rl/training/auxiliary.py);
-#                  null: none
+#                  targets): a mapping of label, weight and, for action labels, margin,
+#                  teacher_drives; balance for any (sb3_cv_rl/training/auxiliary.py); null: none
 #   train_env_kwargs env arguments for the training envs only, over the run's env_kwargs
 #                  (e.g. {number_of_vehicles: 20}: more traffic to learn from); the
 #                  evaluations play the env without them. They must not change the spaces.
