@@ -85,7 +85,8 @@ def test_the_driving_preset_learns_the_cautious_teachers_labels_under_a_wide_hub
     from sb3_cv_rl.training.trainer import TrainSettings, plan_run, run_config
 
     plan = plan_run(TrainSettings(env_id="sb3_cv_rl/Driving-v0", output=str(tmp_path)))
-    assert plan.preset.double_q and plan.preset.huber_delta == 20.0 and run_config(plan)["huber_delta"] == 20.0
+    assert plan.preset.double_q and plan.preset.td_settings["huber_delta"] == 20.0
+    assert run_config(plan)["huber_delta"] == 20.0
     assert plan.preset.auxiliary is not None
     assert (plan.preset.auxiliary.label, plan.preset.auxiliary.weight) == ("rules-visible-cautious-action", 1.0)
     assert not any(tmp_path.iterdir())  # planning writes nothing
@@ -150,17 +151,17 @@ def test_a_td_setting_is_recorded_reaches_the_learner_and_is_refused_for_plain_d
 
     plan = plan_run(TrainSettings(env_id="CartPole-v1", output=str(tmp_path),
                                   hyperparams={"double_q": True, key: value}))
-    assert getattr(plan.preset, key) == value and run_config(plan)[key] == value
-    assert getattr(recorded_preset(run_config(plan)), key) == value  # a resumed run keeps it
+    assert plan.preset.td_settings[key] == value and run_config(plan)[key] == value
+    assert recorded_preset(run_config(plan)).td_settings[key] == value  # a resumed run keeps it
     assert key not in plan.preset.learner_kwargs
     model = build_learner("dqn", make_vec_env("CartPole-v1"), {}, 0, "cpu", None, double_q=True,
-                          **{key: getattr(plan.preset, key)})
+                          td_settings=plan.preset.td_settings)
     assert getattr(model, key) == value
-    assert getattr(plan_run(TrainSettings(env_id="CartPole-v1", output=str(tmp_path))).preset, key) == default
+    assert plan_run(TrainSettings(env_id="CartPole-v1", output=str(tmp_path))).preset.td_settings[key] == default
     with pytest.raises(UsageError, match=plain_dqn_error):
         plan_run(TrainSettings(env_id="CartPole-v1", output=str(tmp_path), hyperparams={key: other}))
     with pytest.raises(UsageError, match=bad_error):
         plan_run(TrainSettings(env_id="CartPole-v1", output=str(tmp_path), hyperparams={"double_q": True, key: bad}))
     with pytest.raises(UsageError, match=build_error):
-        build_learner("dqn", make_vec_env("CartPole-v1"), {}, 0, "cpu", None, **{key: other})
+        build_learner("dqn", make_vec_env("CartPole-v1"), {}, 0, "cpu", None, td_settings={key: other})
     assert not any(tmp_path.iterdir())  # nothing written

@@ -13,6 +13,7 @@ import gymnasium as gym
 from sb3_cv_rl.errors import UsageError
 from sb3_cv_rl.tabular import QLearner
 from sb3_cv_rl.training.env_factory import space_kind
+from sb3_cv_rl.training.presets import TD_SETTINGS
 
 ALGOS = ("qlearning", "dqn")
 MODEL_FILES = {"qlearning": "qtable.npz", "dqn": "model.zip"}
@@ -235,8 +236,8 @@ def available_memory() -> int | None:
 
 def build_learner(
     algo: str, env: Any, learner_kwargs: dict[str, Any], seed: int, device: str, policy: str | None,
-    double_q: bool = False, demonstrations: Any = None, auxiliary: Any = None, huber_delta: float = 1.0,
-    advantage_learning: float = 0.0,
+    double_q: bool = False, demonstrations: Any = None, auxiliary: Any = None,
+    td_settings: dict[str, float] | None = None,
 ) -> Any:
     """A fresh learner; a value the learner rejects becomes a :class:`UsageError`.
 
@@ -246,10 +247,9 @@ def build_learner(
     :param auxiliary: a preset's :class:`~sb3_cv_rl.training.auxiliary.Auxiliary`:
         :class:`~sb3_cv_rl.policies.AuxiliaryDQN` (Double-DQN targets), its buffer keeping the
         training env's labels.
-    :param huber_delta: the TD loss's Huber threshold of those three learners (plain SB3 DQN's
-        is 1; another value for it is a :class:`UsageError`).
-    :param advantage_learning: the advantage-learning alpha of those three learners (plain SB3
-        DQN has none; another value than 0 for it is a :class:`UsageError`).
+    :param td_settings: keys of :data:`~sb3_cv_rl.training.presets.TD_SETTINGS` and their values,
+        for those three learners (for plain SB3 DQN, a value other than SB3's is a
+        :class:`UsageError`).
     """
     try:
         if algo == "qlearning":
@@ -269,12 +269,11 @@ def build_learner(
             kwargs.update(auxiliary.learner_kwargs())
             kwargs["replay_buffer_kwargs"] = {**dict(kwargs.get("replay_buffer_kwargs") or {}),
                                               "label_key": auxiliary.info_key}
-        if learner is not DQN:
-            kwargs.update(huber_delta=huber_delta, advantage_learning=advantage_learning)
-        elif huber_delta != 1.0:
-            raise ValueError(f"huber_delta={huber_delta} needs double_q=true (SB3's own DQN keeps 1)")
-        elif advantage_learning:
-            raise ValueError(f"advantage_learning={advantage_learning} needs double_q=true (SB3's own DQN has none)")
+        for key, value in (td_settings or {}).items():
+            if learner is not DQN:
+                kwargs[key] = value
+            elif value != TD_SETTINGS[key].sb3_value:
+                raise ValueError(f"{key}={value} needs double_q=true (SB3's own DQN {TD_SETTINGS[key].sb3_has})")
         return learner(policy_for(single, policy), env, seed=seed, device=device, verbose=0, **kwargs)
     except (TypeError, ValueError, AssertionError) as error:
         raise UsageError(f"cannot build {algo} with {learner_kwargs}: {error}") from error

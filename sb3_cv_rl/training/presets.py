@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import resources
 from typing import Any
@@ -14,11 +15,35 @@ from sb3_cv_rl.training.auxiliary import Auxiliary, parse_auxiliary
 from sb3_cv_rl.training.demonstrations import Demonstrations, parse_demonstrations
 from sb3_cv_rl.training.evaluation import SELECTION_FIGURES
 
+
+@dataclass(frozen=True)
+class TDSetting:
+    """A setting of sb3-cv-rl's DQN learners (:class:`~sb3_cv_rl.policies.DoubleDQN` and those
+    built on it) that SB3's own DQN lacks: a preset key, and the learner's argument of that name."""
+
+    sb3_value: float  # what SB3's DQN does; any other value needs double_q, demonstrations or auxiliary
+    accepts: Callable[[float], bool]
+    expected: str  # the values accepted, for the error
+    sets: str  # what it sets, for the error
+    sb3_has: str  # what SB3's DQN has instead, for the errors
+
+
+#: The TD settings a preset may give: the TD loss's Huber threshold and advantage learning's alpha.
+TD_SETTINGS = {
+    "huber_delta": TDSetting(1.0, lambda value: value > 0, "a number > 0", "the TD loss", "keeps 1"),
+    "advantage_learning": TDSetting(0.0, lambda value: 0 <= value < 1, "a number in [0, 1)", "the TD targets",
+                                    "has none"),
+}
+
 #: Keys of a preset that configure the run rather than the learner's constructor.
-RUN_KEYS = ("n_timesteps", "eval_episodes", "policy", "reward_scale", "double_q", "huber_delta", "advantage_learning",
-            "eval_every",
+RUN_KEYS = ("n_timesteps", "eval_episodes", "policy", "reward_scale", "double_q", *TD_SETTINGS, "eval_every",
             "eval_every_episodes", "choice_episodes", "checkpoint_every", "demonstrations", "auxiliary",
             "train_env_kwargs", "n_envs", "select_by")
+
+
+def sb3_td_settings() -> dict[str, float]:
+    """Every TD setting at SB3's DQN's value."""
+    return {key: setting.sb3_value for key, setting in TD_SETTINGS.items()}
 
 #: The key of a preset entry that holds env constructor arguments (e.g. the driving world's
 #: sensor ranges); ``--env-kwargs`` overrides them key by key. Not a ``--hyperparams`` key.
@@ -53,12 +78,9 @@ class Preset:
     #: the figure that the best-model keeping and the model choice rank models by: the mean
     #: return, or the driving score of envs that report route completion and collisions
     select_by: str = "mean_return"
-    #: the TD loss's Huber threshold (:class:`~sb3_cv_rl.policies.DoubleDQN` and the learners
-    #: built on it; SB3's DQN has 1)
-    huber_delta: float = 1.0
-    #: advantage learning's alpha in the TD targets (:class:`~sb3_cv_rl.policies.DoubleDQN` and
-    #: the learners built on it; 0: none)
-    advantage_learning: float = 0.0
+    #: every key of :data:`TD_SETTINGS` and its value: the TD loss's Huber threshold and
+    #: advantage learning's alpha (SB3's DQN: 1 and 0)
+    td_settings: dict[str, float] = field(default_factory=sb3_td_settings)
 
 
 def preset_table(algo: str) -> dict[str, dict[str, Any]]:
@@ -131,13 +153,10 @@ def resolve_preset(
     double_q = settings.pop("double_q", False)
     if not isinstance(double_q, bool):
         raise UsageError(f"double_q must be true or false, got {double_q!r}")
-    huber_delta = settings.pop("huber_delta", 1.0)
-    if isinstance(huber_delta, bool) or not isinstance(huber_delta, (int, float)) or not huber_delta > 0:
-        raise UsageError(f"huber_delta must be a number > 0, got {huber_delta!r}")
-    advantage_learning = settings.pop("advantage_learning", 0.0)
-    if isinstance(advantage_learning, bool) or not isinstance(advantage_learning, (int, float)) \
-            or not 0 <= advantage_learning < 1:
-        raise UsageError(f"advantage_learning must be a number in [0, 1), got {advantage_learning!r}")
+    td_settings = {key: settings.pop(key, setting.sb3_value) for key, setting in TD_SETTINGS.items()}
+    for key, value in td_settings.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not TD_SETTINGS[key].accepts(value):
+            raise UsageError(f"{key} must be {TD_SETTINGS[key].expected}, got {value!r}")
     eval_every = settings.pop("eval_every", 0)
     eval_every_episodes = settings.pop("eval_every_episodes", 10)
     checkpoint_every = settings.pop("checkpoint_every", 0)
@@ -152,12 +171,11 @@ def resolve_preset(
     auxiliary = parse_auxiliary(settings.pop("auxiliary", None))
     if auxiliary is not None and demonstrations is not None:
         raise UsageError("auxiliary and demonstrations cannot be combined: set one of them to null")
-    if huber_delta != 1.0 and not (double_q or auxiliary or demonstrations):
-        raise UsageError(f"huber_delta={huber_delta} sets the TD loss of sb3-cv-rl's DQN learners; SB3's own DQN "
-                         "keeps 1: give double_q=true as well")
-    if advantage_learning and not (double_q or auxiliary or demonstrations):
-        raise UsageError(f"advantage_learning={advantage_learning} sets the TD targets of sb3-cv-rl's DQN learners; "
-                         "SB3's own DQN has none: give double_q=true as well")
+    for key, value in td_settings.items():
+        setting = TD_SETTINGS[key]
+        if value != setting.sb3_value and not (double_q or auxiliary or demonstrations):
+            raise UsageError(f"{key}={value} sets {setting.sets} of sb3-cv-rl's DQN learners; SB3's own DQN "
+                             f"{setting.sb3_has}: give double_q=true as well")
     for key, value in (("eval_every", eval_every), ("eval_every_episodes", eval_every_episodes),
                        ("checkpoint_every", checkpoint_every), ("choice_episodes", choice_episodes)):
         if not isinstance(value, int) or isinstance(value, bool) or value < 0:
@@ -166,7 +184,7 @@ def resolve_preset(
                   eval_every, max(1, eval_every_episodes), settings, checkpoint_every=checkpoint_every,
                   env_kwargs=env_kwargs, demonstrations=demonstrations, choice_episodes=choice_episodes,
                   auxiliary=auxiliary, train_env_kwargs=train_env_kwargs, n_envs=n_envs, select_by=select_by,
-                  huber_delta=float(huber_delta), advantage_learning=float(advantage_learning))
+                  td_settings={key: float(value) for key, value in td_settings.items()})
 
 
 def parse_train_env_kwargs(value: Any) -> dict[str, Any]:

@@ -43,7 +43,7 @@ from sb3_cv_rl.training.env_factory import check_env_kwargs, make_env, make_vec_
 from sb3_cv_rl.training.episode_log import EpisodeLog, RecordEpisodes
 from sb3_cv_rl.training.evaluation import evaluate, figures_text, grid_map
 from sb3_cv_rl.training.loading import load_model, load_weights, read_run_config
-from sb3_cv_rl.training.presets import Preset, parse_train_env_kwargs, resolve_preset
+from sb3_cv_rl.training.presets import TD_SETTINGS, Preset, parse_train_env_kwargs, resolve_preset
 
 #: OS errors that mean "the run folder cannot be written" (a full disk, a read-only place).
 WRITE_ERRORS = {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM}
@@ -257,8 +257,8 @@ def recorded_preset(config: dict[str, Any]) -> Preset:
                   train_env_kwargs=parse_train_env_kwargs(config.get("train_env_kwargs")),
                   n_envs=int(config.get("n_envs") or 1),
                   select_by=str(config.get("select_by") or "mean_return"),
-                  huber_delta=float(config.get("huber_delta") or 1.0),
-                  advantage_learning=float(config.get("advantage_learning") or 0.0))
+                  td_settings={key: float(config.get(key) or setting.sb3_value)
+                               for key, setting in TD_SETTINGS.items()})
 
 
 def check_train_env(settings: TrainSettings, train_env_kwargs: dict[str, Any], env: Any) -> None:
@@ -351,8 +351,7 @@ def run_config(plan: RunPlan) -> dict[str, Any]:
         "policy": plan.policy,
         "reward_scale": preset.reward_scale,
         "double_q": preset.double_q,
-        "huber_delta": preset.huber_delta,
-        "advantage_learning": preset.advantage_learning,
+        **preset.td_settings,
         "eval_every": preset.eval_every,
         "eval_every_episodes": preset.eval_every_episodes,
         "choice_episodes": preset.choice_episodes,
@@ -525,8 +524,7 @@ def train(settings: TrainSettings, resume_dir: str | Path | None = None) -> dict
     model = algorithms.build_learner(plan.algo, train_env, plan.preset.learner_kwargs, settings.seed,
                                      settings.device, plan.policy, double_q=plan.preset.double_q,
                                      demonstrations=plan.preset.demonstrations, auxiliary=plan.preset.auxiliary,
-                                     huber_delta=plan.preset.huber_delta,
-                                     advantage_learning=plan.preset.advantage_learning)
+                                     td_settings=plan.preset.td_settings)
     taught = teach(plan, model, pretrain=checkpoint is None) if plan.preset.demonstrations is not None else None
     if checkpoint is not None:
         model = restore_checkpoint(checkpoint, plan.algo, model, train_env, log, settings.device)
