@@ -111,6 +111,8 @@ evaluation seeds for
   teacher-visible-cautious-huber-20-balance-0.5, -balance-1  the preset with its labels' loss
               weighing each row by its label's count in the batch to the power -0.5 and -1
               (auxiliary.balance): braking rows, a few in a batch, weigh more
+  teacher-visible-cautious-huber-20-stack-2  the preset on the last 2 frames of every key
+              (frame_stack: 2): the traffic's motion over one step
 
 Every DQN agent is train.py's preset for the env with the named changes: the agents from state
 to aux-0.01 without the preset's teacher labels, and every agent with SB3's Huber threshold of 1
@@ -277,6 +279,10 @@ AGENTS["teacher-visible-cautious-huber-20-birdeye"] = ({"observations": ["camera
 for balance in (0.5, 1):
     AGENTS[f"teacher-visible-cautious-huber-20-balance-{balance}"] = ({}, {
         **AGENTS["teacher-visible-cautious-huber-20"][1], "auxiliary": {**CAUTIOUS_LABELS, "balance": float(balance)}})
+#: The preset on the last 2 frames of every key (frame_stack 2): the cars' motion over 0.1 s,
+#: which the cautious teacher's test of a contested intersection reads and one frame does not show.
+AGENTS["teacher-visible-cautious-huber-20-stack-2"] = ({"frame_stack": 2},
+                                                       AGENTS["teacher-visible-cautious-huber-20"][1])
 #: The preset's threshold is 20; every agent that names no threshold keeps SB3's 1.
 AGENTS = {name: (env_kwargs, {"huber_delta": 1.0, **hyperparams}) for name, (env_kwargs, hyperparams) in AGENTS.items()}
 DRIVERS = ["random", *TEACHERS, "cruise"]  # no training: random actions, the teachers, the lane keeper
