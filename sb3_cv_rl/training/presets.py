@@ -35,15 +35,17 @@ TD_SETTINGS = {
                                     "has none"),
 }
 
+
+def sb3_td_settings() -> dict[str, float]:
+    """Every TD setting at SB3's DQN's value."""
+    return {key: setting.sb3_value for key, setting in TD_SETTINGS.items()}
+
+
 #: Keys of a preset that configure the run rather than the learner's constructor.
 RUN_KEYS = ("n_timesteps", "eval_episodes", "policy", "reward_scale", "double_q", *TD_SETTINGS, "eval_every",
             "eval_every_episodes", "choice_episodes", "checkpoint_every", "demonstrations", "auxiliary",
             "train_env_kwargs", "n_envs", "select_by")
 
-
-def sb3_td_settings() -> dict[str, float]:
-    """Every TD setting at SB3's DQN's value."""
-    return {key: setting.sb3_value for key, setting in TD_SETTINGS.items()}
 
 #: The key of a preset entry that holds env constructor arguments (e.g. the driving world's
 #: sensor ranges); ``--env-kwargs`` overrides them key by key. Not a ``--hyperparams`` key.

@@ -191,7 +191,8 @@ class DrivingEnv(gym.Env):
         """Hold ``action`` for ``action_repeat`` steps of ``dt`` (fewer where the episode ends
         first), summing their rewards and reward terms, then observe."""
         acceleration, steer = self._decode(action)
-        reward, rewards = 0.0, dict[str, float]()
+        reward = 0.0
+        rewards: dict[str, float] = {}
         for _ in range(self.config.action_repeat):
             hit = self._simulation.step(acceleration, steer, self._route.lane_at(self._progress), self.np_random)
             self._collision = hit if hit is not None else False
